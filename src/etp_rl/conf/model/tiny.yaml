@@ -1,0 +1,2 @@
+# Tiny planner for CPU tests (DESIGN §5).
+name: tiny

@@ -1,0 +1,2 @@
+# stage=eval
+name: eval

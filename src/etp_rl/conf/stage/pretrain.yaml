@@ -1,0 +1,2 @@
+# stage=pretrain
+name: pretrain

@@ -1,0 +1,2 @@
+# stage=rft
+name: rft

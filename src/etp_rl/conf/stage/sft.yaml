@@ -1,0 +1,2 @@
+# stage=sft
+name: sft

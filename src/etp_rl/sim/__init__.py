@@ -1,0 +1,5 @@
+"""sim layer (see DESIGN §2)."""
+
+from __future__ import annotations
+
+__all__: list[str] = []

@@ -1,0 +1,52 @@
+"""Hydra entry point: ``python -m etp_rl.train stage=pretrain|sft|rft|eval [overrides]``.
+
+This file only dispatches ``stage=`` to ``etp_rl.stages.<name>.run(cfg)`` (STYLE §1.5). Each stage is one
+readable function in its own module.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+
+import hydra
+from omegaconf import DictConfig
+
+log = logging.getLogger(__name__)
+
+__all__ = ["main", "run_stage"]
+
+
+class StageNotBuiltError(RuntimeError):
+    """Raised for a stage whose implementation does not exist yet (never a stub that pretends to train)."""
+
+
+def run_stage(cfg: DictConfig) -> object:
+    """Import ``etp_rl.stages.<cfg.stage.name>`` and call its ``run(cfg)``."""
+    name = cfg.stage.name
+    module_name = f"etp_rl.stages.{name}"
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name != module_name:
+            raise
+        raise StageNotBuiltError(
+            f"stage={name!r} is not implemented yet in this version of etp-rl "
+            f"(no module {module_name}); nothing was trained."
+        ) from None
+    return module.run(cfg)
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    try:
+        run_stage(cfg)
+    except StageNotBuiltError as err:
+        log.error("%s", err)
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
