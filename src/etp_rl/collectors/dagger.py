@@ -1,0 +1,92 @@
+"""DAgger: a mixing policy around any actor, and a TorchRL collector that uses it.
+
+Works with any env that writes an ``expert_action`` observation. At each step the executed action is the
+expert's with probability ``beta`` and the actor's sample otherwise (the reference samples at T = 1,
+spec etpr1_reference §7). ``beta`` is a registered buffer, so it travels with weight sync to worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType
+
+__all__ = ["teacher_ratio", "DAggerMixingPolicy", "make_dagger_collector"]
+
+
+def teacher_ratio(iteration: int, *, initial: float = 0.75, decay_interval: int = 2000, floor: float = 0.15) -> float:
+    """Expert probability p = initial^(floor(iteration / decay_interval) + 1), cut to 0 once p <= floor.
+
+    Reference (spec §7): initial 0.75, decay_interval 2000 (R2R) / 5000 (RxR), floor 0.15. ``floor=0`` disables
+    the cut.
+    """
+    if iteration < 0 or decay_interval <= 0:
+        raise ValueError(f"need iteration >= 0 and decay_interval > 0, got {iteration}, {decay_interval}")
+    p = initial ** (math.floor(iteration / decay_interval) + 1)
+    return 0.0 if p <= floor else p
+
+
+class DAggerMixingPolicy(TensorDictModuleBase):
+    """Runs ``actor``, then replaces its action by ``expert_action`` with probability ``beta`` per sample.
+
+    Writes ``used_expert`` (bool, same shape as the action). The actor's ``*_log_prob`` output, if any, is
+    removed: it would describe the actor's sample, not the executed (mixed) action.
+    """
+
+    def __init__(
+        self,
+        actor: TensorDictModuleBase,
+        beta: float = 1.0,
+        *,
+        expert_key: NestedKey = "expert_action",
+        action_key: NestedKey = "action",
+        used_expert_key: NestedKey = "used_expert",
+    ) -> None:
+        super().__init__()
+        self.actor = actor
+        self.expert_key, self.action_key, self.used_expert_key = expert_key, action_key, used_expert_key
+        self.in_keys = list(dict.fromkeys([*actor.in_keys, expert_key]))
+        self._log_prob_keys = [k for k in actor.out_keys if str(k).endswith("log_prob")]
+        self.out_keys = [k for k in actor.out_keys if k not in self._log_prob_keys] + [used_expert_key]
+        self.register_buffer("beta", torch.tensor(float(beta)))
+
+    def set_beta(self, beta: float) -> None:
+        """In-place update, so a collector sharing this module (or its weights) sees it."""
+        self.beta.fill_(float(beta))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict = self.actor(tensordict)
+        action = tensordict.get(self.action_key)
+        expert = tensordict.get(self.expert_key).to(action.dtype)
+        use = torch.rand(action.shape, device=action.device) < self.beta
+        tensordict.set(self.action_key, torch.where(use, expert, action))
+        tensordict.set(self.used_expert_key, use)
+        for k in self._log_prob_keys:
+            tensordict.pop(k, None)
+        return tensordict
+
+
+def make_dagger_collector(
+    create_env_fn: Callable[[], EnvBase] | EnvBase,
+    actor: TensorDictModuleBase,
+    *,
+    frames_per_batch: int,
+    total_frames: int = -1,
+    beta: float = 1.0,
+    **collector_kwargs,
+) -> tuple[Collector, DAggerMixingPolicy]:
+    """A ``torchrl.collectors.Collector`` driven by ``DAggerMixingPolicy(actor, beta)`` (random exploration)."""
+    policy = DAggerMixingPolicy(actor, beta)
+    collector_kwargs.setdefault("auto_register_policy_transforms", False)
+    collector_kwargs.setdefault("exploration_type", ExplorationType.RANDOM)
+    collector = Collector(
+        create_env_fn, policy, frames_per_batch=frames_per_batch, total_frames=total_frames, **collector_kwargs
+    )
+    return collector, policy

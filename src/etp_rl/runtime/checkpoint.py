@@ -1,0 +1,70 @@
+"""Atomic checkpoints with model, optimiser, scheduler and RNG state, and resume discovery.
+
+A checkpoint is written to ``<name>.tmp`` then renamed, so a run killed mid-write never leaves a half file.
+``latest_checkpoint(dir)`` finds the newest ``ckpt_*.pt`` (by the iteration in its name).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["save_checkpoint", "load_checkpoint", "latest_checkpoint", "rng_state", "set_rng_state"]
+
+_CKPT_RE = re.compile(r"ckpt_(\d+)\.pt$")
+
+
+def rng_state() -> dict[str, Any]:
+    """The python, numpy and torch global RNG states."""
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` (state dicts, iteration, RNG state, ...) atomically to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint written by ``save_checkpoint``; a clear error if it is missing."""
+    path = Path(path)
+    if path.is_dir():
+        found = latest_checkpoint(path)
+        if found is None:
+            raise FileNotFoundError(f"no checkpoint (ckpt_*.pt or best.pt) in run directory {path}")
+        path = found
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def latest_checkpoint(directory: str | Path) -> Path | None:
+    """Newest ``ckpt_<iter>.pt`` in ``directory`` (also looks in ``directory/checkpoints``), else ``best.pt``."""
+    directory = Path(directory)
+    for d in (directory / "checkpoints", directory):
+        if not d.is_dir():
+            continue
+        found = [(int(m.group(1)), p) for p in d.glob("ckpt_*.pt") if (m := _CKPT_RE.search(p.name))]
+        if found:
+            return max(found)[1]
+        if (d / "best.pt").is_file():
+            return d / "best.pt"
+    return None
