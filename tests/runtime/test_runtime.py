@@ -27,8 +27,9 @@ def test_checkpoint_round_trip_restores_rng(tmp_path):
     b = (torch.rand(3), random.random())
     assert torch.equal(a[0], b[0]) and a[1] == b[1]
     assert not list((tmp_path / "checkpoints").glob("*.tmp"))
+    (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        load_checkpoint(tmp_path / "empty_dir_that_is_a_dir" if (tmp_path / "x").mkdir() else tmp_path / "x")
+        load_checkpoint(tmp_path / "empty")
 
 
 def test_metrics_logger_resume_drops_later_rows(tmp_path):
