@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .checkpoint import latest_checkpoint, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from .metrics_log import MetricsLogger, read_jsonl
+from .optim import lr_multiplier, make_optimizer, make_scheduler
 from .plots import plot_curves
 from .seeding import seed_everything
 
@@ -11,6 +12,9 @@ __all__ = [
     "MetricsLogger",
     "latest_checkpoint",
     "load_checkpoint",
+    "lr_multiplier",
+    "make_optimizer",
+    "make_scheduler",
     "plot_curves",
     "read_jsonl",
     "rng_state",
