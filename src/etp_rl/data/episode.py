@@ -38,6 +38,8 @@ class VLNEpisode:
     """One VLN-CE episode. ``episode_id``/``trajectory_id`` keep the file's type (int for R2R-CE, str for RxR-CE).
 
     ``task_id`` is ours (not in the file format): 1 R2R-style, 2 RxR-style, 3 augmented/LLM-annotated.
+    The writers store a ``task_id`` other than 1 as ``info["task_id"]`` (``data/vlnce_files.py``).
+    ``extra`` keeps any other top-level key of the file's episode (e.g. RxR's ``split``) for exact round trips.
     """
 
     episode_id: int | str
@@ -50,6 +52,7 @@ class VLNEpisode:
     reference_path: tuple[Vec3, ...] | None = None
     info: dict[str, Any] | None = None
     task_id: int = 1
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def scan(self) -> str:
