@@ -1,5 +1,7 @@
-"""nav layer (see DESIGN §2)."""
+"""nav layer (DESIGN §2): waypoint predictors, topological map, controller, expert."""
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from etp_rl.nav.waypoints import Candidates, DepthGeometricPredictor, WaypointPredictor
+
+__all__ = ["Candidates", "DepthGeometricPredictor", "WaypointPredictor"]

@@ -1,0 +1,67 @@
+"""The image featuriser: frozen RGB + depth encoders applied to all B×12 views in one batch."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from torch import nn
+
+from etp_rl.perception.base import PanoramaViews
+from etp_rl.perception.depth_encoder import PooledDepthEncoder
+from etp_rl.perception.rgb_encoders import EfficientNetLite0Encoder, FastRGBEncoder
+from etp_rl.sim.base import Simulator
+
+__all__ = ["PanoramaFeaturizer", "make_featurizer"]
+
+
+class PanoramaFeaturizer:
+    """Encodes a rendered panorama: ``views`` -> ``rgb_feats [K,12,Fr]``, ``depth_feats [K,12,Fd]``.
+
+    ``chunk`` bounds the views sent through the RGB encoder at once (memory of EfficientNet at 224²).
+    """
+
+    needs_views = True
+
+    def __init__(self, rgb_encoder: nn.Module, depth_encoder: nn.Module, chunk: int = 192) -> None:
+        self.rgb_encoder = rgb_encoder.eval()
+        self.depth_encoder = depth_encoder.eval()
+        self.rgb_dim = int(rgb_encoder.out_dim)
+        self.depth_dim = int(depth_encoder.out_dim)
+        self.chunk = chunk
+
+    @torch.inference_mode()
+    def __call__(
+        self, sim: Simulator | None, idx: torch.Tensor, views: PanoramaViews | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        if views is None:
+            raise ValueError("PanoramaFeaturizer needs rendered views (the backend returned none)")
+        k, nv = views.rgb.shape[:2]
+        rgb = views.rgb.flatten(0, 1)
+        rf = torch.cat([self.rgb_encoder(c) for c in rgb.split(self.chunk)], 0)
+        df = self.depth_encoder(views.depth.flatten(0, 1))
+        return rf.view(k, nv, -1).float(), df.view(k, nv, -1).float()
+
+
+def make_featurizer(
+    rgb_encoder: Literal["fast", "efficientnet_lite0"] = "fast",
+    *,
+    rgb_dim: int | None = 128,
+    efficientnet_input_size: int = 224,
+    depth_grid: int = 4,
+    depth_bins: int = 16,
+    max_depth_m: float = 10.0,
+    seed: int = 0,
+) -> PanoramaFeaturizer:
+    """Build the image featuriser from config values.
+
+    ``rgb_dim`` None keeps EfficientNet's raw 1280-d features; otherwise a fixed projection to ``rgb_dim``.
+    """
+    if rgb_encoder == "fast":
+        rgb = FastRGBEncoder(out_dim=rgb_dim or 128, seed=seed)
+    elif rgb_encoder == "efficientnet_lite0":
+        rgb = EfficientNetLite0Encoder(input_size=efficientnet_input_size, out_dim=rgb_dim, seed=seed)
+    else:
+        raise ValueError(f"unknown rgb_encoder {rgb_encoder!r}; choose 'fast' or 'efficientnet_lite0'")
+    depth = PooledDepthEncoder(grid=depth_grid, bins=depth_bins, max_depth_m=max_depth_m)
+    return PanoramaFeaturizer(rgb, depth)
