@@ -13,6 +13,8 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
+import etp_rl.config  # noqa: F401  (registers the typed schemas with Hydra's ConfigStore)
+
 log = logging.getLogger(__name__)
 
 __all__ = ["main", "run_stage"]

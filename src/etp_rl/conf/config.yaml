@@ -1,8 +1,20 @@
-# Root config. Groups mirror code layers (STYLE §6): stage, env, model (more are added per stage).
+# Root config. Groups mirror code layers (STYLE §6). Typed schemas live in etp_rl.config.
 defaults:
   - stage: pretrain
   - env: house
   - model: tiny
+  - pretrain: default
+  - sft: default
+  - rft: default
+  - eval: default
   - _self_
 
 seed: 0  # global seed: torch, numpy, python and the env's episode schedule
+init_from: null  # checkpoint file or run directory of the previous stage (null: from scratch / none)
+resume: false  # continue this run directory's latest checkpoint
+hydra:
+  run:
+    dir: runs/${stage.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: runs/multirun/${stage.name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,13 @@
+# Our improvements over the reference quirks (spec etpr1_reference, top table): named options, not defaults.
+defaults:
+  - base_rft
+  - _self_
+rollout_grad_reduce: mean
+dropout_in_sampling: false
+dropout_in_frozen: false
+loss:
+  kl_estimator: exact
+  aggregation: trajectory_mean
+reward:
+  success_distance: 3.0
+  dist_clip: [-1.0, 1.0]

@@ -1,0 +1,6 @@
+# The reference's GRPO budget (spec etpr1_reference §8): 500 iterations of 32 groups x 8 rollouts.
+defaults:
+  - base_rft
+  - _self_
+num_iters: 500
+num_groups: 32

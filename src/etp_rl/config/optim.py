@@ -1,0 +1,25 @@
+"""Optimiser and schedule settings shared by the stages."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["OptimConfig"]
+
+
+@dataclass
+class OptimConfig:
+    lr: float = 5e-5
+    """Peak learning rate."""
+    weight_decay: float = 0.01
+    """AdamW weight decay (none on biases / LayerNorm), reference 0.01."""
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.98])
+    """AdamW betas, reference (0.9, 0.98)."""
+    warmup_steps: int = 0
+    """Linear warm-up steps."""
+    decay: str = "linear"
+    """After warm-up: linear | cosine | constant."""
+    min_lr_ratio: float = 0.0
+    """Final lr / peak lr."""
+    max_grad_norm: float | None = None
+    """Gradient-norm clip; null = no clipping."""

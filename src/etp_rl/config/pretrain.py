@@ -1,0 +1,45 @@
+"""Stage 1: offline joint pretraining (SAP + MLM), spec etpr1_reference §6."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .optim import OptimConfig
+
+__all__ = ["PretrainConfig", "PretrainSource"]
+
+
+@dataclass
+class PretrainSource:
+    name: str = "r2r"
+    """Episode source: a split family of the world (r2r | rxr | aug)."""
+    task_id: int = 1
+    """1 R2R-style, 2 RxR-style, 3 augmented / LLM-annotated."""
+    weight: float = 1.0
+    """Sampling weight of this source."""
+
+
+@dataclass
+class PretrainConfig:
+    num_steps: int = 600
+    """Optimiser steps (reference 500,000 at batch 128 on 4 GPUs; ours is a short CPU job)."""
+    batch_size: int = 32
+    """Samples per step (reference 32 per GPU)."""
+    sap_weight: float = 1.0
+    """SAP : MLM task ratio 1:1 (reference)."""
+    mlm_weight: float = 1.0
+    mask_prob: float = 0.15
+    """MLM masking rate, 80/10/10 rule."""
+    stop_prob: float = 0.15
+    """Probability that a SAP sample is the full trajectory (target STOP), reference 0.15."""
+    sources: list[PretrainSource] = field(default_factory=lambda: [PretrainSource()])
+    val_split: str = "val_seen"
+    """Checkpoint selection split (sum of SAP and MLM accuracy). NOT the reported split (reference used val_unseen)."""
+    val_every: int = 100
+    val_samples: int = 512
+    optim: OptimConfig = field(
+        default_factory=lambda: OptimConfig(lr=1e-4, warmup_steps=60, decay="linear", max_grad_norm=5.0)
+    )
+    """Reference: lr 5e-5, warm-up 20k of 500k steps, linear decay, clip 5.0."""
+    num_collect_episodes: int = 600
+    """Expert trajectories rendered once into the offline dataset (-1: the whole training split)."""

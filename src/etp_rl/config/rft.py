@@ -1,0 +1,84 @@
+"""Stage 3: online GRPO RFT, spec etpr1_reference §8. Reference values are the defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .optim import OptimConfig
+
+__all__ = ["RFTConfig", "GRPOLossConfig", "AdvantageConfig", "RewardConfig"]
+
+
+@dataclass
+class GRPOLossConfig:
+    """Exactly the keyword arguments of ``etp_rl.objectives.GRPOLoss`` (a test checks the parity)."""
+
+    clip_epsilon: float = 0.2
+    """PPO clip ε (reference 0.2); TRL: ``epsilon``."""
+    clip_epsilon_high: float | None = None
+    """Asymmetric upper bound (DAPO); null = symmetric. TRL: ``epsilon_high``."""
+    kl_to_ref_coeff: float = 0.04
+    """β, reference 0.04 (launch scripts; yaml said 0.01). TRL: ``beta``."""
+    kl_estimator: str = "k3_taken"
+    """k3_taken (reference: k3 at the taken action) | exact (full categorical KL over legal actions)."""
+    aggregation: str = "step_then_time"
+    """step_then_time (reference §8.3) | step_mean | trajectory_mean."""
+    entropy_coeff: float = 0.0
+
+
+@dataclass
+class AdvantageConfig:
+    scale_rewards: str = "group"
+    """group: (R - mean_G)/(std_G + eps) (reference) | batch | none."""
+    drop_zero_std_groups: bool = False
+    """Drop all-equal groups (DAPO-style); reference keeps them (A = 0)."""
+    unbiased_std: bool = False
+    """Reference: population std (ddof 0)."""
+    eps: float = 1e-8
+
+
+@dataclass
+class RewardConfig:
+    form: str = "r2r"
+    """r2r: SPL + S + (1 - d/dist_scale); rxr: nDTW + SDTW + SPL + (1 - d/dist_scale)."""
+    success_distance: float = 1.5
+    """Reference 1.5 m inside the reward (evaluation stays at 3.0 m)."""
+    dist_scale: float = 6.0
+    dist_clip: list[float] | None = None
+    """null = unclipped (reference); e.g. [-1, 1]."""
+
+
+@dataclass
+class RFTConfig:
+    num_iters: int = 40
+    """Iterations (reference 500 for R2R)."""
+    group_size: int = 8
+    """G: rollouts per episode (reference 8)."""
+    num_groups: int = 4
+    """Groups per iteration (reference 32 = 8 envs x 4 GPUs)."""
+    update_epochs: int = 1
+    """μ, passes over each batch (reference 1; yaml said 4)."""
+    temperature: float = 1.0
+    """Sampling temperature on the logits (reference: constant 1; its T_start/T_end keys were dead)."""
+    dropout_in_sampling: bool = True
+    """Dropout active while sampling rollouts (reference True)."""
+    dropout_in_frozen: bool = True
+    """Dropout active inside frozen modules during updates (reference True)."""
+    trainable: list[str] = field(default_factory=lambda: ["dpft", "refine", "sap_head"])
+    """Reference: DPFT + refinement + SAP head only."""
+    rollout_grad_reduce: str = "sum"
+    """sum over the G rollouts (reference) | mean."""
+    train_subset: str = "rft"
+    """The 10 % of training episodes disjoint from SFT's 90 %."""
+    eval_every: int = 10
+    eval_split: str = "val_seen"
+    eval_episodes: int = 64
+    select_metric: str = "sr+spl"
+    loss: GRPOLossConfig = field(default_factory=GRPOLossConfig)
+    advantage: AdvantageConfig = field(default_factory=AdvantageConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    optim: OptimConfig = field(
+        default_factory=lambda: OptimConfig(lr=2e-5, warmup_steps=0, decay="cosine", min_lr_ratio=0.25,
+                                            max_grad_norm=2.0)
+    )
+    """Reference: lr 2e-5, no warm-up, cosine to 0.25, clip 2.0."""

@@ -1,0 +1,37 @@
+"""Stage 2: online DAgger SFT, spec etpr1_reference §7."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .optim import OptimConfig
+
+__all__ = ["SFTConfig"]
+
+
+@dataclass
+class SFTConfig:
+    num_iters: int = 150
+    """Iterations; each runs one rollout per env slot and one optimiser step (reference 30,000)."""
+    num_envs: int = 16
+    """Episodes per iteration (reference 8 envs x 4 GPUs = 32)."""
+    teacher_initial: float = 0.75
+    """p0 of the teacher ratio p = p0^(floor(it/interval)+1)."""
+    teacher_decay_interval: int = 30
+    """Reference 2000 (R2R) / 5000 (RxR) iterations."""
+    teacher_floor: float = 0.15
+    """p is cut to 0 once <= this (reference 0.15)."""
+    student_action: str = "sample"
+    """sample (reference, T = 1) | argmax."""
+    train_subset: str = "sft"
+    """Part of the training episodes: sft (90 %) | rft (10 %) | all. The paper's 90/10 split."""
+    eval_every: int = 50
+    eval_split: str = "val_seen"
+    """Checkpoint selection split (reference swept val_unseen: not copied)."""
+    eval_episodes: int = 64
+    select_metric: str = "sr+spl"
+    """sr+spl (R2R-style) | ndtw+sdtw (RxR-style)."""
+    optim: OptimConfig = field(
+        default_factory=lambda: OptimConfig(lr=1e-4, warmup_steps=10, decay="constant", min_lr_ratio=1.0)
+    )
+    """Reference R2R: lr 1e-5, warm-up 500, constant after warm-up, no clipping."""
