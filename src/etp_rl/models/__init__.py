@@ -1,5 +1,18 @@
-"""models layer (see DESIGN §2)."""
+"""models layer (see DESIGN §2, §5): the ETP-R1 planner and its TorchRL policy wrappers."""
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from etp_rl.models.config import PlannerConfig
+from etp_rl.models.planner import PARTS, TEXT_EMBEDS, ETPPlanner, make_planner
+from etp_rl.models.policy import (
+    LOGITS_KEY, RFT_TRAINABLE, PlannerPolicy, freeze, make_actor, make_policy_module,
+)
+from etp_rl.models.text_encoder import (
+    TextEncoder, load_pretrained_text_encoder, make_tokenizer, resolve_pretrained_path, tokenize,
+)
+
+__all__ = [
+    "PlannerConfig", "ETPPlanner", "make_planner", "PARTS", "TEXT_EMBEDS",
+    "PlannerPolicy", "make_policy_module", "make_actor", "freeze", "RFT_TRAINABLE", "LOGITS_KEY",
+    "TextEncoder", "load_pretrained_text_encoder", "make_tokenizer", "resolve_pretrained_path", "tokenize",
+]

@@ -1,2 +1,28 @@
-# Tiny planner for CPU tests (DESIGN §5).
+# Tiny planner for CPU tests and the default short job (DESIGN §5). Keys = PlannerConfig fields
+# (etp_rl/models/config.py documents each); make_planner(cfg.model) builds it.
 name: tiny
+hidden_size: 64          # H: width of every stream (paper 768)
+num_heads: 4             # attention heads (paper 12)
+ffn_size: 256            # FFN inner width (paper 3072)
+num_text_layers: 2       # post-LN BERT layers of the text encoder (paper 12)
+num_pano_layers: 1       # pre-LN panorama layers (paper 2)
+num_dpft_layers: 2       # DPFT cross-modal layers (paper 4)
+vocab_size: 30522        # bert-base-uncased ids (the contract's tokenizer)
+max_position: 512
+type_vocab_size: 2
+num_task_embeddings: 4   # 0 none/pad, 1 R2R-style, 2 RxR-style, 3 augmented
+max_step: 100            # step-embedding rows
+rgb_dim: 128             # per-view RGB feature size (env fast encoder 128; EfficientNet-Lite0 1280)
+depth_dim: 32            # per-view depth feature size
+angle_dim: 4
+dropout: 0.1             # reference dropout_rate
+attn_dropout: 0.1
+task_drop_prob: 0.1      # whole-sample task-embedding drop in training (reference 0.1)
+layer_norm_eps: 1.0e-12
+pano_layer_norm_eps: 1.0e-12
+pretrained_text: null    # null = random init; "minilm" or a local HF folder
+tokenizer: minilm        # bert-base-uncased vocab shipped with all-MiniLM-L6-v2
+dropout_in_sampling: true  # reference: dropout on while sampling rollouts (spec §8.1)
+dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (spec §8.3)
+text_cache: true           # reuse text embeddings across an episode's steps when grad is off
+autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)

@@ -1,0 +1,124 @@
+"""Transformer building blocks shared by the planner: SDPA attention, post-LN BERT layers, pre-LN layers.
+
+All attention goes through ``torch.nn.functional.scaled_dot_product_attention``. Masks are *additive* float
+tensors broadcastable to ``[B, heads, Lq, Lk]`` (0 = keep, -inf = drop), built once per batch by the caller
+(``additive_key_mask``) and reused by every layer.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = [
+    "additive_key_mask",
+    "MultiHeadAttention",
+    "FeedForward",
+    "BertAttentionBlock",
+    "BertLayer",
+    "PreLNLayer",
+]
+
+
+def additive_key_mask(key_mask: torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """[B, Lk] bool (True = real) -> [B, 1, 1, Lk] additive mask (0 real, -inf padding)."""
+    out = torch.zeros(key_mask.shape, dtype=dtype, device=key_mask.device)
+    return out.masked_fill(~key_mask, float("-inf"))[:, None, None, :]
+
+
+class MultiHeadAttention(nn.Module):
+    """Multi-head attention (q/k/v projections + SDPA), without output projection.
+
+    Names follow BERT's ``BertSelfAttention`` (``query``/``key``/``value``) so pretrained weights map 1:1.
+    ``forward(q_in [B,Lq,H], kv_in [B,Lk,H], mask [B,1|h,Lq|1,Lk]) -> [B,Lq,H]``.
+    """
+
+    def __init__(self, hidden_size: int, num_heads: int, attn_dropout: float, kv_size: int | None = None):
+        super().__init__()
+        if hidden_size % num_heads:
+            raise ValueError(f"hidden_size {hidden_size} is not divisible by num_heads {num_heads}")
+        kv_size = kv_size or hidden_size
+        self.num_heads = num_heads
+        self.query = nn.Linear(hidden_size, hidden_size)
+        self.key = nn.Linear(kv_size, hidden_size)
+        self.value = nn.Linear(kv_size, hidden_size)
+        self.attn_dropout = attn_dropout
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        B, L, H = x.shape
+        return x.view(B, L, self.num_heads, H // self.num_heads).transpose(1, 2)
+
+    def forward(self, q_in: torch.Tensor, kv_in: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        q, k, v = self._split(self.query(q_in)), self._split(self.key(kv_in)), self._split(self.value(kv_in))
+        if mask is not None and mask.dtype != q.dtype:
+            mask = mask.to(q.dtype)  # autocast: SDPA wants the mask in the query dtype
+        p = self.attn_dropout if self.training else 0.0
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
+        B, h, L, d = out.shape
+        return out.transpose(1, 2).reshape(B, L, h * d)
+
+
+class FeedForward(nn.Module):
+    """Post-LN BERT FFN: ``LN(x + Drop(W2 GELU(W1 x)))`` (``intermediate`` / ``output`` in BERT)."""
+
+    def __init__(self, hidden_size: int, ffn_size: int, dropout: float, eps: float):
+        super().__init__()
+        self.intermediate = nn.Linear(hidden_size, ffn_size)
+        self.output = nn.Linear(ffn_size, hidden_size)
+        self.dropout = nn.Dropout(dropout)
+        self.norm = nn.LayerNorm(hidden_size, eps=eps)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(x + self.dropout(self.output(F.gelu(self.intermediate(x)))))
+
+
+class BertAttentionBlock(nn.Module):
+    """Post-LN attention block: ``LN(q + Drop(Dense(MHA(q, kv))))`` (BERT ``BertAttention``)."""
+
+    def __init__(self, hidden_size: int, num_heads: int, dropout: float, attn_dropout: float, eps: float):
+        super().__init__()
+        self.attn = MultiHeadAttention(hidden_size, num_heads, attn_dropout)
+        self.dense = nn.Linear(hidden_size, hidden_size)
+        self.dropout = nn.Dropout(dropout)
+        self.norm = nn.LayerNorm(hidden_size, eps=eps)
+
+    def forward(self, q_in: torch.Tensor, kv_in: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        return self.norm(q_in + self.dropout(self.dense(self.attn(q_in, kv_in, mask))))
+
+
+class BertLayer(nn.Module):
+    """One post-LN BERT encoder layer: self-attention block then FFN. ``[B,L,H] -> [B,L,H]``."""
+
+    def __init__(self, hidden_size: int, num_heads: int, ffn_size: int, dropout: float, attn_dropout: float,
+                 eps: float):
+        super().__init__()
+        self.attention = BertAttentionBlock(hidden_size, num_heads, dropout, attn_dropout, eps)
+        self.ffn = FeedForward(hidden_size, ffn_size, dropout, eps)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        return self.ffn(self.attention(x, x, mask))
+
+
+class PreLNLayer(nn.Module):
+    """Pre-LN Transformer encoder layer (the reference's panorama encoder, ``create_transformer_encoder``).
+
+    ``x + Drop(Dense(MHA(LN x)))`` then ``x + Drop(W2 Drop(GELU(W1 LN x)))``. ``[B,L,H] -> [B,L,H]``.
+    """
+
+    def __init__(self, hidden_size: int, num_heads: int, ffn_size: int, dropout: float, attn_dropout: float,
+                 eps: float):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(hidden_size, eps=eps)
+        self.attn = MultiHeadAttention(hidden_size, num_heads, attn_dropout)
+        self.dense = nn.Linear(hidden_size, hidden_size)
+        self.norm2 = nn.LayerNorm(hidden_size, eps=eps)
+        self.linear1 = nn.Linear(hidden_size, ffn_size)
+        self.linear2 = nn.Linear(ffn_size, hidden_size)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        h = self.norm1(x)
+        x = x + self.dropout(self.dense(self.attn(h, h, mask)))
+        h = self.norm2(x)
+        return x + self.dropout(self.linear2(self.dropout(F.gelu(self.linear1(h)))))

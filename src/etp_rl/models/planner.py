@@ -1,0 +1,260 @@
+"""``ETPPlanner``: ETP-R1's navigation network over the observation contract (DESIGN §5, spec §5).
+
+Flow for a batch of observations (any batch shape; flattened to [B] inside):
+
+1. text: trimmed to the batch's longest real length, duplicates removed (one encoding per distinct
+   instruction: per trajectory in updates, per group in GRPO batches) and, with grad off, reused from a
+   per-episode cache (``text_cache``) -> ``[B,L',H]``. An optional ``("instruction","text_embeds")`` entry
+   ``[B,L',H]`` (aligned with ``attention_mask[:, :L']``) bypasses the encoder.
+2. panorama: only *real* visited panoramas are encoded (packed), visited feature = mean of its 12 view
+   tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros.
+3. nodes are compacted (real ones first, stable) and trimmed to the batch's largest real count; DPFT,
+   refinement and the SAP head run on the compact graph; logits are scattered back to the contract's N with
+   ``-inf`` outside ``action_mask``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from etp_rl.envs.contract import (
+    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS,
+    STEP_IDS, TASK_ID, VIEW_CAND, view_angle_features,
+)
+from etp_rl.models.config import PlannerConfig
+from etp_rl.models.graph import DPFTEncoder
+from etp_rl.models.heads import MLMHead, SAPHead, TextGuidedRefinement
+from etp_rl.models.layers import additive_key_mask
+from etp_rl.models.panorama import PanoramaEncoder
+from etp_rl.models.text_encoder import TextEncoder, load_pretrained_text_encoder
+
+__all__ = ["ETPPlanner", "TEXT_EMBEDS", "PARTS", "make_planner"]
+
+log = logging.getLogger(__name__)
+
+TEXT_EMBEDS = ("instruction", "text_embeds")
+"""Optional observation key: precomputed text embeddings [B,L',H] (L' <= L), used instead of the encoder."""
+
+PARTS = {
+    "text": "text_encoder",
+    "pano": "pano_encoder",
+    "dpft": "dpft",  # graph embedding (pos/step/task), sprel map and the DPFT layers: the reference global_encoder
+    "refine": "refine",
+    "sap_head": "sap_head",
+    "mlm_head": "mlm_head",
+}
+"""Names accepted by ``freeze`` -> submodule attribute."""
+
+
+def _trim_len(mask: torch.Tensor) -> int:
+    """Length of the shortest prefix holding every real token of the batch (>= 1)."""
+    ar = torch.arange(1, mask.shape[-1] + 1, device=mask.device)
+    return max(int((ar * mask).max()), 1)
+
+
+def _param_version(module: nn.Module) -> tuple[int, ...]:
+    # in-place updates (optimizer steps, load_state_dict) bump ``_version``: a cheap staleness check
+    return tuple(p._version for p in module.parameters())
+
+
+class ETPPlanner(nn.Module):
+    """ETP-R1 planner. ``forward(obs) -> logits [*batch, N]`` (``-inf`` where ``action_mask`` is False).
+
+    Args:
+        cfg: a ``PlannerConfig`` (or a mapping of its fields).
+
+    Examples:
+        >>> from etp_rl.envs.contract import synthetic_observation
+        >>> planner = ETPPlanner(PlannerConfig()).eval()
+        >>> planner(synthetic_observation(2)).shape
+        torch.Size([2, 65])
+    """
+
+    def __init__(self, cfg: PlannerConfig | dict):
+        super().__init__()
+        cfg = PlannerConfig.from_dict(cfg)
+        self.cfg = cfg
+        self.text_encoder = TextEncoder(cfg)
+        self.pano_encoder = PanoramaEncoder(cfg)
+        self.dpft = DPFTEncoder(cfg)
+        self.refine = TextGuidedRefinement(cfg)
+        self.sap_head = SAPHead(cfg)
+        self.mlm_head = MLMHead(cfg, self.text_encoder.embeddings.word_embeddings)
+        self.register_buffer("view_angles", view_angle_features(), persistent=False)
+        self.dropout_in_frozen = cfg.dropout_in_frozen
+        self.frozen_parts: tuple[str, ...] = ()
+        self._text_cache: dict | None = None
+        self.apply(self._init_weights)
+        if cfg.pretrained_text:
+            load_pretrained_text_encoder(self.text_encoder, cfg.pretrained_text)
+
+    @staticmethod
+    def _init_weights(m: nn.Module) -> None:
+        # BERT init (std 0.02); padding rows of the task tables stay zero
+        if isinstance(m, nn.Linear):
+            nn.init.normal_(m.weight, std=0.02)
+            nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.Embedding):
+            nn.init.normal_(m.weight, std=0.02)
+            if m.padding_idx is not None:
+                m.weight.data[m.padding_idx].zero_()
+
+    # ------------------------------------------------------------------ modes
+    def train(self, mode: bool = True) -> ETPPlanner:
+        """Like ``nn.Module.train``; frozen parts stay in eval unless ``dropout_in_frozen`` (spec §8.3)."""
+        super().train(mode)
+        if mode and not self.dropout_in_frozen:
+            for part in self.frozen_parts:
+                getattr(self, PARTS[part]).eval()
+        return self
+
+    def _part_frozen(self, part: str) -> bool:
+        return not any(p.requires_grad for p in getattr(self, PARTS[part]).parameters())
+
+    def _maybe_no_grad(self, part: str):
+        return torch.no_grad() if self._part_frozen(part) else contextlib.nullcontext()
+
+    def _autocast(self, device: torch.device):
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=self.cfg.autocast_bf16)
+
+    # ------------------------------------------------------------------ text
+    def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Encode [B,L] instructions, trimmed to the batch's longest real length. Returns ([B,L',H], [B,L'] bool)."""
+        mask = attention_mask.bool()
+        Lt = _trim_len(mask)
+        ids, mask = input_ids[:, :Lt], mask[:, :Lt]
+        with self._maybe_no_grad("text"):
+            return self.text_encoder(ids, mask, task_id), mask
+
+    def text_features(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``encode_text`` once per distinct instruction in the batch (+ the no-grad episode cache)."""
+        mask = attention_mask.bool()
+        Lt = _trim_len(mask)
+        key = torch.cat([task_id[:, None], input_ids[:, :Lt].masked_fill(~mask[:, :Lt], -1)], 1)  # [B,1+Lt]
+        uniq, inv = torch.unique(key, dim=0, return_inverse=True)
+        use_cache = self.cfg.text_cache and not torch.is_grad_enabled()
+        emb = self._cached_encode(uniq) if use_cache else self._encode_keys(uniq)
+        return emb[inv][:, :Lt], mask[:, :Lt]
+
+    def _encode_keys(self, keys: torch.Tensor) -> torch.Tensor:
+        m = keys[:, 1:] >= 0
+        emb, _ = self.encode_text(keys[:, 1:].clamp_min(0), m, keys[:, 0])
+        return emb
+
+    def _cached_encode(self, uniq: torch.Tensor) -> torch.Tensor:
+        """Reuse the embeddings of instructions seen in the previous no-grad call (same weights and mode)."""
+        state = (self.text_encoder.training, self.cfg.autocast_bf16, _param_version(self.text_encoder), uniq.device)
+        c = self._text_cache
+        if c is None or c["state"] != state:
+            emb = self._encode_keys(uniq)
+        else:
+            Lmax = max(uniq.shape[1], c["keys"].shape[1])
+            pad = lambda k: nn.functional.pad(k, (0, Lmax - k.shape[1]), value=-1)  # noqa: E731
+            uk, ck = pad(uniq), pad(c["keys"])
+            eq = (uk[:, None, :] == ck[None, :, :]).all(-1)  # [U,K]
+            hit, which = eq.any(1), eq.float().argmax(1)
+            cemb = nn.functional.pad(c["emb"], (0, 0, 0, Lmax - c["emb"].shape[1]))
+            emb = cemb[which]
+            if not bool(hit.all()):
+                new = self._encode_keys(uniq[~hit])
+                new = nn.functional.pad(new, (0, 0, 0, Lmax - new.shape[1]))
+                emb = emb.clone()
+                emb[~hit] = new.to(emb.dtype)
+            emb = emb[:, : uniq.shape[1] - 1]
+        self._text_cache = {"state": state, "keys": uniq, "emb": emb}
+        return emb
+
+    def clear_text_cache(self) -> None:
+        self._text_cache = None
+
+    # ------------------------------------------------------------------ graph
+    def node_features(self, rgb: torch.Tensor, depth: torch.Tensor, cand: torch.Tensor, ghost_obs: torch.Tensor,
+                      node_mask: torch.Tensor) -> torch.Tensor:
+        """[B,N,H] node image features: STOP zeros, visited = mean of its 12 view tokens, ghost = mean of its obs."""
+        B, Nv, V = rgb.shape[:3]
+        Ng = ghost_obs.shape[1]
+        if node_mask.shape[1] != 1 + Nv + Ng:
+            raise ValueError(
+                f"node_mask has N={node_mask.shape[1]} but rgb_feats/ghost_obs give 1 + {Nv} + {Ng} nodes"
+            )
+        vis_real = node_mask[:, 1 : 1 + Nv]
+        type_row = self.text_encoder.embeddings.token_type_embeddings.weight[1]
+        with self._maybe_no_grad("pano"):
+            out = self.pano_encoder(rgb[vis_real], depth[vis_real], self.view_angles.to(rgb.dtype), cand[vis_real],
+                                    type_row)  # [R,12,H], R = real visited panoramas
+        tok = out.new_zeros(B, Nv, V, out.shape[-1]).index_put((vis_real,), out)
+        visited = tok.mean(2)  # [B,Nv,H]
+        valid = ghost_obs[..., 0] >= 0  # [B,Ng,M]
+        flat = (ghost_obs[..., 0] * V + ghost_obs[..., 1]).clamp_min(0).reshape(B, -1)
+        seen = tok.reshape(B, Nv * V, -1).gather(1, flat[..., None].expand(-1, -1, tok.shape[-1]))
+        seen = seen.view(B, Ng, -1, tok.shape[-1]) * valid[..., None]
+        ghosts = seen.sum(2) / valid.sum(2).clamp_min(1)[..., None].to(seen.dtype)
+        return torch.cat([tok.new_zeros(B, 1, tok.shape[-1]), visited, ghosts], 1)
+
+    def graph_forward(self, text: torch.Tensor, text_mask: torch.Tensor, obs: TensorDictBase
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """DPFT + refinement + SAP on a flat [B] batch. Returns (text [B,L',H], graph [B,Nc,H], logits [B,N])."""
+        node_mask = obs[NODE_MASK].bool()
+        img = self.node_features(obs[RGB_FEATS], obs[DEPTH_FEATS], obs[VIEW_CAND].bool(), obs[GHOST_OBS], node_mask)
+        B, N = node_mask.shape
+        # compact: real nodes first (stable), trimmed to the batch's largest real count
+        Nc = int(node_mask.sum(1).max())
+        idx = torch.argsort((~node_mask).to(torch.int8), dim=1, stable=True)[:, :Nc]  # [B,Nc]
+        take = lambda x: x.gather(1, idx.view(B, Nc, *([1] * (x.dim() - 2))).expand(B, Nc, *x.shape[2:]))  # noqa: E731
+        mask_c = take(node_mask)
+        pair = obs[PAIR_DIST].gather(1, idx[:, :, None].expand(B, Nc, N)).gather(2, idx[:, None, :].expand(B, Nc, Nc))
+        graph = self.dpft.embed(take(img), take(obs[STEP_IDS]), obs[TASK_ID], mask_c, take(obs[POS_FTS]).to(img.dtype))
+        text_add = additive_key_mask(text_mask, graph.dtype)
+        text, graph = self.dpft(text, text_add, graph, mask_c, pair)
+        refined = self.refine(graph, text, text_add)
+        logits_c = self.sap_head(torch.cat([graph, refined], -1)).float()
+        logits = logits_c.new_full((B, N), float("-inf")).scatter(1, idx, logits_c)
+        logits = logits.masked_fill(~obs[ACTION_MASK].bool(), float("-inf"))
+        return text, graph, logits
+
+    # ------------------------------------------------------------------ public passes
+    def forward(self, obs: TensorDictBase) -> torch.Tensor:
+        """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions."""
+        shape = obs.batch_size
+        flat = obs.reshape(-1) if len(shape) != 1 else obs
+        with self._autocast(flat[NODE_MASK].device):
+            if TEXT_EMBEDS in flat.keys(include_nested=True):
+                text = flat[TEXT_EMBEDS]
+                text_mask = flat[ATTENTION_MASK].bool()[:, : text.shape[1]]
+            else:
+                text, text_mask = self.text_features(flat[INPUT_IDS], flat[ATTENTION_MASK], flat[TASK_ID])
+            _, _, logits = self.graph_forward(text, text_mask, flat)
+        return logits.reshape(*shape, -1)
+
+    def mlm_logits(self, input_ids_masked: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
+                   obs: TensorDictBase | None = None, positions: torch.Tensor | None = None) -> torch.Tensor:
+        """MLM logits for pretraining, from the DPFT text stream when a graph ``obs`` [B] is given (reference,
+        spec §6), else from the text encoder.
+
+        ``positions`` [B,L] bool selects the predicted tokens -> [P, vocab]; without it -> [B, L', vocab] over
+        the batch's trimmed length L'.
+        """
+        with self._autocast(input_ids_masked.device):
+            text, mask = self.encode_text(input_ids_masked, attention_mask, task_id)
+            if obs is not None:
+                text, _, _ = self.graph_forward(text, mask, obs)
+            if positions is not None:
+                pos = positions.bool()
+                if pos[:, text.shape[1]:].any():
+                    raise ValueError("mlm_logits: positions select padding tokens beyond the real text")
+                text = text[pos[:, : text.shape[1]]]
+            return self.mlm_head(text).float()
+
+
+def make_planner(cfg: PlannerConfig | dict) -> ETPPlanner:
+    """Build the planner from ``cfg.model`` (a ``PlannerConfig`` or an OmegaConf/dict node)."""
+    if hasattr(cfg, "items") and not isinstance(cfg, PlannerConfig):
+        cfg = {k: v for k, v in cfg.items()}
+    return ETPPlanner(cfg)
