@@ -1,0 +1,19 @@
+"""Real Matterport3D navigation graphs as a simulator backend (DESIGN §3.2)."""
+
+from __future__ import annotations
+
+from etp_rl.data.mp3d_connectivity import (
+    MissingDataError,
+    ScanGraph,
+    connectivity_dir,
+    list_scans,
+    load_scan_graph,
+    scene_split,
+)
+from etp_rl.sim.mp3d.graph_sim import MP3DGraphSim, heading_to_yaw, yaw_to_target
+from etp_rl.sim.mp3d.packed import PackedGraphs, scan_from_scene_id
+
+__all__ = [
+    "MP3DGraphSim", "ScanGraph", "PackedGraphs", "MissingDataError", "load_scan_graph", "list_scans",
+    "scene_split", "connectivity_dir", "scan_from_scene_id", "heading_to_yaw", "yaw_to_target",
+]

@@ -1,0 +1,147 @@
+"""R2R / R2R-CE episodes on the MP3D graphs: counts, conventions, mapping statistics, tokenisation, bad input."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+
+import numpy as np
+import pytest
+
+from etp_rl.data.errors import EpisodeFormatError
+from etp_rl.data.mp3d_connectivity import load_scan_graph
+from etp_rl.data.r2r_graph import (
+    bert_tokenizer,
+    r2r_ce_graph_episodes,
+    r2r_graph_episodes,
+    tokenize,
+    yaw_from_quaternion,
+)
+from etp_rl.paths import data_root
+
+ROOT = data_root()
+pytestmark = pytest.mark.skipif(
+    not (ROOT / "r2r" / "R2R_val_unseen.json").is_file(),
+    reason=f"real R2R data absent under {ROOT}; see README 'Real data: R2R on MP3D graphs' and run "
+    "`python -m etp_rl.data.verify`",
+)
+
+
+@pytest.fixture(scope="module")
+def val_unseen():
+    return r2r_graph_episodes("val_unseen")
+
+
+@pytest.fixture(scope="module")
+def val_unseen_ce():
+    return r2r_ce_graph_episodes("val_unseen")
+
+
+def test_discrete_counts_and_ids(val_unseen):
+    eps, rep = val_unseen
+    # data/README.md: val_unseen 783 paths, 2349 instructions, 11 scans
+    assert len(eps) == 2349 and rep.n_skipped == 0
+    assert len({e.trajectory_id for e in eps}) == 783 and len({e.scan for e in eps}) == 11
+    assert len({e.episode_id for e in eps}) == len(eps)
+    e = eps[0]
+    assert e.episode_id == e.trajectory_id * 10
+    assert 4 <= len(e.path) <= 7
+
+
+def test_start_yaw_is_two_pi_minus_heading(val_unseen):
+    raw = json.loads((ROOT / "r2r" / "R2R_val_unseen.json").read_text())
+    e = val_unseen[0][0]
+    assert e.start_yaw == pytest.approx((2 * math.pi - raw[0]["heading"]) % (2 * math.pi))
+
+
+def test_tokeniser_is_bert_base_uncased():
+    tok = bert_tokenizer()
+    assert tok.vocab_size == 30522
+    assert tokenize(["Walk to the other end."])[0] == (101, 3328, 2000, 1996, 2060, 2203, 1012, 102)
+    long = tokenize(["left " * 200], max_len=80)[0]
+    assert len(long) == 80 and long[0] == 101 and long[-1] == 102
+
+
+def test_ce_mapping_matches_r2r_paths(val_unseen_ce):
+    eps, rep = val_unseen_ce
+    # data/README.md: 1839 val_unseen episodes, 613 trajectories
+    assert len(eps) == 1839 and rep.n_skipped == 0
+    assert len({e.trajectory_id for e in eps}) == 613
+    s = rep.summary()
+    assert s["start_match"] > 0.98 and s["path_match"] > 0.97  # navmesh-snapped starts sometimes move (README)
+    assert s["point_err"]["p50"] < 0.01 and s["point_err"]["max"] < 2.0
+    assert 0.0 < s["point_dy"]["p50"] < 0.3  # R2R-CE y sits ~0.1 m above camera z - height (README)
+    for e in eps[:20]:
+        assert e.ce_geodesic is not None and e.ce_geodesic > 0
+
+
+def test_ce_yaw_from_quaternion():
+    # start_rotation [0, sin(phi/2), 0, cos(phi/2)]
+    phi = 1.3
+    assert yaw_from_quaternion([0.0, math.sin(phi / 2), 0.0, math.cos(phi / 2)]) == pytest.approx(phi)
+    eps, _ = r2r_ce_graph_episodes("val_seen")
+    raw = json.loads((ROOT / "r2r" / "R2R_val_seen.json").read_text())
+    heading = {p["path_id"]: p["heading"] for p in raw}
+    diff = [abs(math.remainder(e.start_yaw - (2 * math.pi - heading[e.trajectory_id]), 2 * math.pi)) for e in eps]
+    assert max(diff) <= math.radians(15) + 1e-6  # README: within ±15° of 2π − heading (quantised)
+
+
+def test_graph_geodesic_vs_ce_geodesic(val_unseen_ce):
+    eps, _ = val_unseen_ce
+    d = []
+    for e in eps:
+        g = load_scan_graph(e.scan)
+        d.append(g.dist[g.node(e.start), g.node(e.goal)] - e.ce_geodesic)
+    d = np.asarray(d)
+    # graph paths join camera centres with straight edges; the navmesh path is a different curve: close, not equal
+    assert np.all(np.isfinite(d))
+    assert abs(np.median(d)) < 1.0 and np.percentile(np.abs(d), 90) < 3.0
+
+
+def test_bad_input_names_what_and_where(tmp_path, val_unseen):
+    (tmp_path / "r2r").mkdir()
+    raw = json.loads((ROOT / "r2r" / "R2R_val_unseen.json").read_text())[:3]
+    raw[1]["path"][2] = "0" * 32
+    raw[2]["scan"] = "NOPE"
+    (tmp_path / "r2r" / "R2R_val_unseen.json").write_text(json.dumps(raw))
+    conn = tmp_path / "mp3d" / "connectivity"
+    conn.mkdir(parents=True)
+    for s in {r["scan"] for r in raw[:2]}:
+        (conn / f"{s}_connectivity.json").write_bytes((ROOT / "mp3d/connectivity" / f"{s}_connectivity.json").read_bytes())
+    with pytest.raises(EpisodeFormatError, match=r"path\[2\].*not an included viewpoint") as ei:
+        r2r_graph_episodes("val_unseen", tmp_path)
+    assert ei.value.episode_id == raw[1]["path_id"] and "R2R_val_unseen.json" in str(ei.value)
+    eps, rep = r2r_graph_episodes("val_unseen", tmp_path, on_error="skip")
+    assert len(eps) == 3 and rep.n_skipped == 6 and rep.n_read == 9  # counted and reported, never silent
+    assert any("scan" in k and "NOPE" in k for k in rep.skipped)
+    with pytest.raises(EpisodeFormatError, match="not in the graph set"):
+        r2r_graph_episodes("val_unseen", graphs={}, on_error="raise")
+    with pytest.raises(ValueError, match="no ground truth"):
+        r2r_graph_episodes("test")
+    (tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen").mkdir(parents=True)
+    (tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen/val_unseen.json.gz").write_bytes(b"\x1f\x8bnot gzip")
+    with pytest.raises(EpisodeFormatError, match="may be corrupt"):
+        r2r_ce_graph_episodes("val_unseen", tmp_path)
+
+
+def test_ce_far_point_is_reported(tmp_path):
+    src = ROOT / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen/val_unseen.json.gz"
+    data = json.load(gzip.open(src, "rt"))
+    data["episodes"] = data["episodes"][:5]
+    data["episodes"][3]["reference_path"][1][0] += 9.0
+    d = tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen"
+    d.mkdir(parents=True)
+    with gzip.open(d / "val_unseen.json.gz", "wt") as fh:
+        json.dump(data, fh)
+    (tmp_path / "r2r").mkdir()
+    (tmp_path / "r2r" / "R2R_val_unseen.json").write_bytes((ROOT / "r2r" / "R2R_val_unseen.json").read_bytes())
+    (tmp_path / "mp3d").symlink_to(ROOT / "mp3d")
+    with pytest.raises(EpisodeFormatError, match=r"reference_path\[1\]"):
+        r2r_ce_graph_episodes("val_unseen", tmp_path)
+    eps, rep = r2r_ce_graph_episodes("val_unseen", tmp_path, on_error="skip")
+    assert len(eps) == 4 and rep.n_skipped == 1
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])
