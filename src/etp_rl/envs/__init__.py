@@ -1,5 +1,12 @@
-"""envs layer (see DESIGN §2)."""
+"""envs layer (see DESIGN §2): ``TopoNavEnv``, its episode scheduling and the ``make_env`` factory."""
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from etp_rl.envs.episodes import EpisodeSet, default_tokenizer, yaw_from_quaternion
+from etp_rl.envs.scheduler import EpisodeScheduler
+from etp_rl.envs.topo_nav import CURRENT_NODE, DATASET_INDEX, METRIC_KEYS, STOP_SCORE, TopoNavEnv
+
+__all__ = [
+    "EpisodeSet", "default_tokenizer", "yaw_from_quaternion", "EpisodeScheduler", "TopoNavEnv", "METRIC_KEYS",
+    "CURRENT_NODE", "DATASET_INDEX", "STOP_SCORE",
+]
