@@ -34,25 +34,25 @@ from fastdtw import fastdtw
 from torch import Tensor
 
 __all__ = [
-    "SUCCESS_DISTANCE",
     "REWARD_SUCCESS_DISTANCE",
-    "euclidean_dist_to_goal",
-    "path_length",
-    "distance_to_goal",
-    "oracle_navigation_error",
-    "success",
-    "oracle_success",
-    "spl",
-    "gspl",
-    "remove_consecutive_duplicates",
-    "dtw_distance",
-    "ndtw",
-    "sdtw",
-    "collisions",
-    "episode_metrics",
+    "SUCCESS_DISTANCE",
     "aggregate",
+    "collisions",
+    "distance_to_goal",
+    "dtw_distance",
+    "episode_metrics",
+    "euclidean_dist_to_goal",
+    "gspl",
+    "ndtw",
+    "oracle_navigation_error",
+    "oracle_success",
+    "path_length",
     "r2r_reward",
+    "remove_consecutive_duplicates",
     "rxr_reward",
+    "sdtw",
+    "spl",
+    "success",
 ]
 
 log = logging.getLogger(__name__)
@@ -289,29 +289,40 @@ def remove_consecutive_duplicates(path: Tensor, lengths: Tensor) -> tuple[Tensor
     return out, keep.sum(1)
 
 
-def _exact_dtw(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor) -> Tensor:
+def _exact_dtw(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor, chunk: int = 256) -> Tensor:
+    """Exact DTW cost [B] (float64): episodes sorted by length and run in chunks cropped to their own padding."""
+    if q.shape[0] <= chunk:
+        return _exact_dtw_block(q[:, : int(lq.max())], lq, r[:, : int(lr.max())], lr)
+    order = torch.argsort(lq * (int(lr.max()) + 1) + lr)
+    out = q.new_empty(q.shape[0], dtype=torch.float64)
+    for idx in order.split(chunk):
+        a, b = int(lq[idx].max()), int(lr[idx].max())
+        out[idx] = _exact_dtw_block(q[idx, :a], lq[idx], r[idx, :b], lr[idx])
+    return out
+
+
+def _exact_dtw_block(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor) -> Tensor:
     """Exact DTW cost, batched, float64. Steps (1,0), (0,1), (1,1), unit weights (dtw-python ``symmetric1``).
 
     Row recurrence D[i, j] = c[i, j] + min(m_j, D[i, j−1]) with m_j = min(D[i−1, j], D[i−1, j−1]) unrolls to
     D[i, j] = S_j + min_{k≤j}(m_k − S_{k−1}), S the row's prefix sums of c: one ``cummin`` per row, so the loop is
-    over the shorter series only and vectorised over the batch and the other series.
+    over the shorter series only and vectorised over the batch and the other series; memory O(B·R).
     """
     if q.shape[1] > r.shape[1]:  # DTW is symmetric: loop over the shorter padded axis
         q, lq, r, lr = r, lr, q, lq
-    c = torch.cdist(q.double(), r.double())  # [B, Tq, Tr]
-    B, Tq, Tr = c.shape
-    S = c.cumsum(2)
-    S_prev = torch.cat([S.new_zeros(B, Tq, 1), S[:, :, :-1]], dim=2)  # S_{k-1}
-    inf = torch.full((B, 1), math.inf, dtype=c.dtype, device=c.device)
-    m = torch.cat([c.new_zeros(B, 1), inf.expand(B, Tr - 1)], dim=1)  # row 0: virtual D[-1, -1] = 0
-    rows = []
+    q, r = q.double(), r.double()
+    B, Tq, Tr = q.shape[0], q.shape[1], r.shape[1]
+    inf = torch.full((B, 1), math.inf, dtype=q.dtype, device=q.device)
+    m = torch.cat([q.new_zeros(B, 1), inf.expand(B, Tr - 1)], dim=1)  # row 0: virtual D[-1, -1] = 0
+    out = q.new_zeros(B)
+    last_q, last_r = (lq - 1)[:, None], (lr - 1)[:, None]
     for i in range(Tq):
-        D = S[:, i] + torch.cummin(m - S_prev[:, i], dim=1).values  # [B, Tr]
-        rows.append(D)
+        c = torch.linalg.vector_norm(r - q[:, i : i + 1], dim=-1)  # [B, Tr] exact Euclidean (no matmul trick)
+        S = c.cumsum(1)
+        D = S + torch.cummin(m - (S - c), dim=1).values  # S - c = S_{k-1}
+        out = torch.where(last_q[:, 0] == i, D.gather(1, last_r)[:, 0], out)
         m = torch.minimum(D, torch.cat([inf, D[:, :-1]], dim=1))
-    Dall = torch.stack(rows, 1)  # [B, Tq, Tr]
-    b = torch.arange(B, device=c.device)
-    return Dall[b, lq - 1, lr - 1]
+    return out
 
 
 def _fast_dtw(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor, radius: int) -> Tensor:

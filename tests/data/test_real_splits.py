@@ -11,7 +11,15 @@ from pathlib import Path
 
 import pytest
 
-from etp_rl.data import R2R_CE_DIRNAME, EpisodeFile, R2RPath, load_episodes, load_r2r_split, load_split, save_episodes
+from etp_rl.data import (
+    R2R_CE_DIRNAME,
+    EpisodeFile,
+    R2RPath,
+    load_episodes,
+    load_r2r_split,
+    load_split,
+    save_episodes,
+)
 from etp_rl.paths import data_root
 
 ROOT = data_root()

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Vec3", "Quat", "Instruction", "Goal", "VLNEpisode", "GTTrajectory"]
+__all__ = ["GTTrajectory", "Goal", "Instruction", "Quat", "VLNEpisode", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]  # [x, y, z, w], yaw-only about +y

@@ -17,7 +17,7 @@ from typing import Any
 
 from etp_rl.data.errors import EpisodeFormatError, UnknownSplitError
 
-__all__ = ["R2RPath", "R2R_SPLITS", "load_r2r", "save_r2r", "load_r2r_split"]
+__all__ = ["R2R_SPLITS", "R2RPath", "load_r2r", "load_r2r_split", "save_r2r"]
 
 R2R_SPLITS = ("train", "val_seen", "val_unseen", "test")
 _KEYS = ("path_id", "scan", "path", "heading", "distance", "instructions")

@@ -34,17 +34,17 @@ from etp_rl.data.episode import Goal, GTTrajectory, Instruction, VLNEpisode
 from etp_rl.data.errors import EpisodeFormatError, UnknownSplitError
 
 __all__ = [
-    "EpisodeFile",
     "KNOWN_SPLITS",
     "R2R_CE_DIRNAME",
     "TASK_ID_INFO_KEY",
-    "load_episodes",
-    "save_episodes",
-    "load_gt",
-    "save_gt",
-    "load_split",
-    "episode_to_json",
+    "EpisodeFile",
     "episode_from_json",
+    "episode_to_json",
+    "load_episodes",
+    "load_gt",
+    "load_split",
+    "save_episodes",
+    "save_gt",
 ]
 
 log = logging.getLogger(__name__)
@@ -98,7 +98,7 @@ class EpisodeFile:
 class _Ctx:
     """Where we are (file, episode id), to build errors."""
 
-    __slots__ = ("file", "eid")
+    __slots__ = ("eid", "file")
 
     def __init__(self, file: str | Path | None, eid: int | str | None = None) -> None:
         self.file, self.eid = file, eid
