@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 import torch
 from dtw import dtw as dtw_python
 
+import etp_rl.metrics
 from etp_rl.data import R2R_CE_DIRNAME, load_split
 from etp_rl.metrics import (
     aggregate,
@@ -156,6 +158,11 @@ def test_aggregate_is_unweighted_episode_mean() -> None:
     assert out["num_episodes"] == 3
     with pytest.raises(ValueError, match="keys"):
         aggregate([a, {"success": T([1.0])}])
+
+
+def test_docstring_examples_run() -> None:
+    res = doctest.testmod(etp_rl.metrics, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert res.attempted >= 2 and res.failed == 0
 
 
 # ---------------------------------------------------------------------------------------------------------------

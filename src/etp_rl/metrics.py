@@ -385,6 +385,13 @@ def ndtw(
 
     Returns:
         ``[B]`` in (0, 1], in ``path``'s dtype.
+
+    Examples:
+        >>> import torch
+        >>> q = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
+        >>> r = torch.tensor([[[0.0, 0, 0], [2, 0, 0]]])
+        >>> round(ndtw(q, torch.tensor([3]), r, torch.tensor([2])).item(), 4)  # exp(-1 / (2 · 3))
+        0.8465
     """
     cost = dtw_distance(path, lengths, ref, ref_lengths, dtw=dtw, dedup=dedup)
     return torch.exp(-cost / (ref_lengths.double() * threshold)).to(_out_dtype(path))
@@ -437,6 +444,15 @@ def episode_metrics(
         ``distance_to_goal`` (NE), ``success`` (SR), ``oracle_success`` (OSR), ``oracle_navigation_error``,
         ``path_length`` (TL), ``spl`` and, where their inputs are given, ``ndtw``, ``sdtw``, ``gspl``,
         ``collisions``, ``collision_rate``; each ``[B]``.
+
+    Examples:
+        >>> import torch
+        >>> path = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]])
+        >>> m = episode_metrics(path, torch.tensor([4]), goal=torch.tensor([[5.0, 0, 0]]),
+        ...                     ref=path, ref_lengths=torch.tensor([4]), dtw="exact")
+        >>> {k: round(v.item(), 3) for k, v in m.items()}  # doctest: +NORMALIZE_WHITESPACE
+        {'distance_to_goal': 2.0, 'success': 1.0, 'oracle_success': 1.0, 'oracle_navigation_error': 2.0,
+         'path_length': 3.0, 'spl': 1.0, 'ndtw': 1.0, 'sdtw': 1.0}
     """
     lengths = _check_path(path, lengths)
     if dist_to_goal is None:
