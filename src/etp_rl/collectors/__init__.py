@@ -2,4 +2,6 @@
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from .group_rollout import GroupRollout, group_rollout
+
+__all__ = ["GroupRollout", "group_rollout"]

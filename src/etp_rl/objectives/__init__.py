@@ -1,5 +1,14 @@
-"""objectives layer (see DESIGN §2)."""
+"""objectives layer (see DESIGN §2): generic losses; nothing here imports navigation code."""
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from .group_advantage import GroupAdvantage, GroupAdvantageOutput, GroupAdvantageTransform, group_advantage
+from .grpo import GRPOLoss
+
+__all__ = [
+    "GRPOLoss",
+    "GroupAdvantage",
+    "GroupAdvantageOutput",
+    "GroupAdvantageTransform",
+    "group_advantage",
+]
