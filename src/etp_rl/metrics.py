@@ -277,7 +277,7 @@ def remove_consecutive_duplicates(path: Tensor, lengths: Tensor) -> tuple[Tensor
         path: ``[B, T, 3]``; lengths ``[B]``.
 
     Returns:
-        ``(path [B, T, 3], lengths [B])``: kept points first, then padding (repeated kept points, never read).
+        ``(path [B, T, 3], lengths [B])``: kept points first, then the dropped points and padding (never read).
     """
     lengths = _check_path(path, lengths)
     T = path.shape[1]
