@@ -1,0 +1,34 @@
+"""The embedded procedural house world: floor plans, rendering, motion, geodesics, maps, episodes."""
+
+from __future__ import annotations
+
+from etp_rl.sim.house.generator import generate_house
+from etp_rl.sim.house.geodesic import GeodesicGrid
+from etp_rl.sim.house.house_sim import HEATMAP_ANGLES, HEATMAP_DISTANCES, HouseAssets, HouseSim
+from etp_rl.sim.house.layout import Door, House, HouseObject, Room
+from etp_rl.sim.house.occupancy import OccupancyGrid, occupancy_grid
+from etp_rl.sim.house.render import render_panorama
+from etp_rl.sim.house.topdown import save_panorama_strip, save_topdown
+from etp_rl.sim.house.world import SPLITS, World, load_world, parse_scene_id
+
+__all__ = [
+    "HouseSim",
+    "HouseAssets",
+    "HEATMAP_ANGLES",
+    "HEATMAP_DISTANCES",
+    "House",
+    "Room",
+    "Door",
+    "HouseObject",
+    "generate_house",
+    "GeodesicGrid",
+    "OccupancyGrid",
+    "occupancy_grid",
+    "render_panorama",
+    "save_topdown",
+    "save_panorama_strip",
+    "World",
+    "load_world",
+    "parse_scene_id",
+    "SPLITS",
+]

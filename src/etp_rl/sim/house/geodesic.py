@@ -1,0 +1,160 @@
+"""Geodesic distances and shortest paths on the occupancy grid inflated by the agent radius.
+
+Free cells (clearance >= radius) form a 16-connected graph (orthogonal, diagonal and knight moves, each only
+where the cells it sweeps are free) with Euclidean edge lengths, so grid distances are within ~3% of the true
+any-angle geodesic (8-connected grids are off by up to 8%). Distance fields come from
+``scipy.sparse.csgraph.dijkstra`` from the goal cell and are cached per goal cell; unreachable points get
+``inf``. Shortest paths follow Dijkstra predecessors and are then string-pulled (line of sight on the grid).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from etp_rl.sim.house.occupancy import OccupancyGrid
+
+__all__ = ["GeodesicGrid"]
+
+_MOVES = [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2)]
+
+
+class GeodesicGrid:
+    """Geodesics of one house for one agent radius.
+
+    Args:
+        grid: the house's occupancy grid.
+        radius: agent radius in metres.
+        cache_size: distance fields kept (LRU, per goal cell).
+    """
+
+    def __init__(self, grid: OccupancyGrid, radius: float, cache_size: int = 256) -> None:
+        self.grid = grid
+        self.radius = float(radius)
+        self.free = grid.free(radius)
+        nx, nz = self.free.shape
+        self.shape = (nx, nz)
+        idx = np.arange(nx * nz).reshape(nx, nz)
+        rows, cols, w = [], [], []
+        f = self.free
+        for di, dj in _MOVES:
+            # cells swept by the move (both endpoints and, for diagonal/knight moves, the cells beside the line)
+            ok = np.zeros_like(f)
+            si = slice(max(0, -di), nx - max(0, di))
+            sj = slice(max(0, -dj), nz - max(0, dj))
+            ti = slice(max(0, di), nx - max(0, -di))
+            tj = slice(max(0, dj), nz - max(0, -dj))
+            ok[si, sj] = f[si, sj] & f[ti, tj]
+            for ci, cj in _swept(di, dj):
+                sh = np.zeros_like(f)
+                ai = slice(max(0, -ci), nx - max(0, ci))
+                aj = slice(max(0, -cj), nz - max(0, cj))
+                bi = slice(max(0, ci), nx - max(0, -ci))
+                bj = slice(max(0, cj), nz - max(0, -cj))
+                sh[ai, aj] = f[bi, bj]
+                ok &= sh
+            a = idx[si, sj][ok[si, sj]]
+            b = a + di * nz + dj
+            length = grid.cell_m * float(np.hypot(di, dj))
+            rows += [a, b]
+            cols += [b, a]
+            w += [np.full(a.shape, length), np.full(a.shape, length)]
+        self.graph = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                                shape=(nx * nz, nx * nz))
+        # nearest free cell of every cell (to snap points that sit in a blocked cell)
+        _, (ni, nj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
+        self._snap = (ni * nz + nj).reshape(-1)
+        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache_size = cache_size
+
+    # ------------------------------------------------------------------ cells
+    def cell_index(self, xz: np.ndarray) -> np.ndarray:
+        """Flat cell index [N] of world points ``xz`` [N,2], snapped to the nearest free cell."""
+        i, j = self.grid.cell_of(xz[:, 0], xz[:, 1])
+        return self._snap[i * self.shape[1] + j]
+
+    def field(self, goal_xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance field [nx*nz] (inf unreachable) and predecessors from the cell of ``goal_xz`` [2]."""
+        g = int(self.cell_index(np.asarray(goal_xz, np.float64).reshape(1, 2))[0])
+        if g in self._cache:
+            self._cache.move_to_end(g)
+            return self._cache[g]
+        d, pred = dijkstra(self.graph, directed=False, indices=g, return_predecessors=True)
+        d[~self.free.reshape(-1)] = np.inf
+        self._cache[g] = (d, pred)
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return d, pred
+
+    def distance(self, points_xz: np.ndarray, goal_xz: np.ndarray) -> np.ndarray:
+        """Geodesic distance [N] from ``points_xz`` [N,2] to ``goal_xz`` [2] (inf where unreachable).
+
+        The grid distance between the two (snapped) cells, plus the offsets of the points from their cell
+        centres, so two points in one cell get their straight-line distance.
+        """
+        pts = np.asarray(points_xz, np.float64).reshape(-1, 2)
+        goal = np.asarray(goal_xz, np.float64).reshape(2)
+        d, _ = self.field(goal)
+        c = self.cell_index(pts)
+        gc = int(self.cell_index(goal[None])[0])
+        out = d[c].copy()
+        same = c == gc
+        out[same] = np.hypot(pts[same, 0] - goal[0], pts[same, 1] - goal[1])
+        return out
+
+    def is_free_segment(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight segment a->b (world xz) stays in free cells."""
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) / (0.5 * self.grid.cell_m))) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        p = a[None] * (1 - t) + b[None] * t
+        i, j = self.grid.cell_of(p[:, 0], p[:, 1])
+        return bool(self.free[i, j].all())
+
+    def shortest_path(self, a_xz: np.ndarray, b_xz: np.ndarray) -> np.ndarray:
+        """Shortest path [P,2] (world xz) from ``a`` to ``b``, string-pulled; empty [0,2] if unreachable."""
+        a = np.asarray(a_xz, np.float64).reshape(2)
+        b = np.asarray(b_xz, np.float64).reshape(2)
+        d, pred = self.field(b)
+        ca = int(self.cell_index(a[None])[0])
+        if not np.isfinite(d[ca]):
+            return np.zeros((0, 2))
+        cells = [ca]
+        while pred[cells[-1]] >= 0:
+            cells.append(int(pred[cells[-1]]))
+        cells = np.asarray(cells)
+        ci, cj = np.divmod(cells, self.shape[1])
+        x, z = self.grid.centre_of(ci, cj)
+        pts = np.concatenate([a[None], np.stack([x, z], 1)[1:-1], b[None]], axis=0)
+        return _string_pull(pts, self.is_free_segment)
+
+
+def _swept(di: int, dj: int) -> list[tuple[int, int]]:
+    """Offsets of the cells a (di, dj) move passes beside (so it cannot cut a blocked corner)."""
+    if abs(di) + abs(dj) == 1:
+        return []
+    if abs(di) == 1 and abs(dj) == 1:
+        return [(di, 0), (0, dj)]
+    if abs(di) == 2:
+        s = 1 if di > 0 else -1
+        return [(s, 0), (s, dj), (2 * s, 0), (0, dj)]
+    s = 1 if dj > 0 else -1
+    return [(0, s), (di, s), (0, 2 * s), (di, 0)]
+
+
+def _string_pull(pts: np.ndarray, free_segment) -> np.ndarray:
+    """Greedy line-of-sight simplification of a polyline [P,2]."""
+    if len(pts) <= 2:
+        return pts
+    out = [pts[0]]
+    i = 0
+    while i < len(pts) - 1:
+        j = len(pts) - 1
+        while j > i + 1 and not free_segment(pts[i], pts[j]):
+            j = (i + j) // 2 if j - i > 8 else j - 1
+        out.append(pts[j])
+        i = j
+    return np.asarray(out)

@@ -1,0 +1,79 @@
+"""VLN-CE low-level motion, batched: FORWARD 0.25 m, TURN_LEFT/RIGHT by the turn angle, STOP.
+
+The forward move is checked against obstacle footprints inflated by the agent radius (exact clearance,
+``occupancy.clearance_torch``) at sub-steps of <= 5 cm. Without sliding the agent advances to the last free
+sub-step on the straight line (stops at the wall). With sliding, a blocked move is replaced by the better of
+its two axis projections (walls are axis-aligned, so this is sliding along the wall), else the partial move.
+A step counts as collided when (squared distance moved) + 1e-5 < (squared distance requested), as in
+habitat-sim.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+from etp_rl.sim.house.occupancy import clearance_torch
+
+__all__ = ["step_motion", "forward_vectors"]
+
+_SUB_M = 0.05
+
+
+def forward_vectors(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Forward (x, z) components (-sin yaw, -cos yaw)."""
+    return -torch.sin(yaw), -torch.cos(yaw)
+
+
+def _free_fraction(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
+    """Largest fraction t in {0, 1/n, ..., 1} such that every sub-step up to t is free: [K]."""
+    t = torch.arange(1, n + 1, dtype=torch.float32) / n
+    px = x0[:, None] + mx[:, None] * t
+    pz = z0[:, None] + mz[:, None] * t
+    ok = clearance_torch(rects, valid, px, pz) >= radius - 1e-6
+    prefix = torch.cumprod(ok.to(torch.int32), dim=1)
+    return prefix.sum(1).float() / n
+
+
+def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor,
+                actions: torch.Tensor, *, forward_step_m: float, turn_angle_deg: float, radius: float,
+                allow_sliding: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Apply ``actions`` [K] to agents at ``pos`` [K,3], ``yaw`` [K] with obstacles ``rects`` [K,N,4].
+
+    Returns new positions [K,3], new yaws [K] (wrapped to [0, 2 pi)) and ``collided`` [K] bool.
+    """
+    pos = pos.clone()
+    yaw = yaw.clone()
+    turn = math.radians(turn_angle_deg)
+    yaw = torch.where(actions == TURN_LEFT, yaw + turn, yaw)
+    yaw = torch.where(actions == TURN_RIGHT, yaw - turn, yaw)
+    yaw = torch.remainder(yaw, 2 * math.pi)
+    collided = torch.zeros(pos.shape[0], dtype=torch.bool)
+    fwd = torch.nonzero(actions == MOVE_FORWARD).squeeze(1)
+    if fwd.numel():
+        r, v = rects[fwd], valid[fwd]
+        x0, z0 = pos[fwd, 0], pos[fwd, 2]
+        fx, fz = forward_vectors(yaw[fwd])
+        mx, mz = fx * forward_step_m, fz * forward_step_m
+        n = max(1, math.ceil(forward_step_m / _SUB_M))
+        t = _free_fraction(r, v, x0, z0, mx, mz, radius, n)
+        nx, nz = x0 + mx * t, z0 + mz * t
+        if allow_sliding:
+            blocked = t < 1.0
+            if bool(blocked.any()):
+                zero = torch.zeros_like(mx)
+                tx = _free_fraction(r, v, x0, z0, mx, zero, radius, n)
+                tz = _free_fraction(r, v, x0, z0, zero, mz, radius, n)
+                dx2 = (mx * tx) ** 2
+                dz2 = (mz * tz) ** 2
+                d2 = (mx * t) ** 2 + (mz * t) ** 2
+                use_x = blocked & (dx2 >= dz2) & (dx2 > d2)
+                use_z = blocked & (dz2 > dx2) & (dz2 > d2)
+                nx = torch.where(use_x, x0 + mx * tx, torch.where(use_z, x0, nx))
+                nz = torch.where(use_x, z0, torch.where(use_z, z0 + mz * tz, nz))
+        moved2 = (nx - x0) ** 2 + (nz - z0) ** 2
+        collided[fwd] = moved2 + 1e-5 < forward_step_m ** 2
+        pos[fwd, 0], pos[fwd, 2] = nx, nz
+    return pos, yaw, collided
