@@ -140,7 +140,7 @@ class LocalAnnotator:
                 head = f"{head} {pick(_DOOR)}" if head else "go " + pick(_DOOR)
             if m.enter:
                 head = f"{head} and {pick(_ENTER).format(r=m.enter)}" if head else pick(_ENTER).format(r=m.enter)
-            elif m.past is not None and (plan == 1 or straight):
+            elif m.past is not None and (plan == 1 or straight) and (m.at is None or m.at.name != m.past.name):
                 past = pick(_PAST).format(l=_lm(m.past) if plan == 1 else m.past.name)
                 head = f"{head} {past}" if head else "walk " + past
             if head:
