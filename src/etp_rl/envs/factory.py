@@ -1,0 +1,137 @@
+"""``make_env(cfg)``: build a ``TopoNavEnv`` from the ``env`` config group.
+
+Backends are picked from one dict (STYLE §1.3): ``WORLDS[cfg.name](cfg, batch_size, split)`` returns the
+simulator, the split's episodes and the optional GT trajectories. ``sim=`` / ``episodes=`` arguments replace
+the world (tests, custom worlds).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, is_dataclass
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from etp_rl.data.episode import GTTrajectory, VLNEpisode
+from etp_rl.envs.config import EnvConfig
+from etp_rl.envs.contract import ObsDims
+from etp_rl.envs.episodes import EpisodeSet, Tokenizer
+from etp_rl.envs.topo_nav import TopoNavEnv
+from etp_rl.nav.expert import Expert
+from etp_rl.nav.waypoints import DepthGeometricPredictor
+from etp_rl.perception import make_featurizer
+from etp_rl.sim.base import SimSettings, Simulator
+
+__all__ = ["make_env", "env_config", "WORLDS", "make_sim_settings"]
+
+log = logging.getLogger(__name__)
+
+World = tuple[Simulator, Sequence[VLNEpisode], Mapping[str, GTTrajectory] | None]
+
+
+def env_config(cfg: Any = None, **overrides: Any) -> EnvConfig:
+    """``cfg`` (EnvConfig, dict or DictConfig; None = defaults) merged onto the schema, plus ``overrides``."""
+    base = OmegaConf.structured(EnvConfig)
+    if cfg is not None:
+        src = asdict(cfg) if is_dataclass(cfg) else cfg
+        src = OmegaConf.to_container(src, resolve=True) if isinstance(src, DictConfig) else dict(src)
+        base = OmegaConf.merge(base, src)
+    if overrides:
+        base = OmegaConf.merge(base, overrides)
+    return OmegaConf.to_object(base)
+
+
+def make_sim_settings(cfg: EnvConfig) -> SimSettings:
+    s = cfg.sim
+    return SimSettings(forward_step_m=s.forward_step_m, turn_angle_deg=s.turn_angle_deg,
+                       agent_radius_m=s.agent_radius_m, allow_sliding=s.allow_sliding, image_size=s.image_size,
+                       hfov_deg=s.hfov_deg, depth_max_m=s.depth_max_m)
+
+
+def _house_world(cfg: EnvConfig, batch_size: int, split: str) -> World:
+    from etp_rl.sim.house import HouseSim, load_house_episodes  # noqa: PLC0415  (backend chosen at run time)
+
+    sim = HouseSim(batch_size, world=cfg.world, settings=make_sim_settings(cfg))
+    episodes, gt = load_house_episodes(cfg.world, split)
+    return sim, episodes, gt
+
+
+WORLDS: dict[str, Callable[[EnvConfig, int, str], World]] = {"house": _house_world}
+
+
+def _predictor(cfg: EnvConfig):
+    w = cfg.waypoints
+    if w.predictor == "depth_geometric":
+        return DepthGeometricPredictor(clearance_m=w.clearance_m, erode_bins=w.erode_bins,
+                                       nms_angle_halfwidth=w.nms_angle_halfwidth)
+    if w.predictor == "learned":
+        from etp_rl.nav.waypoints.learned import LearnedWaypointPredictor  # noqa: PLC0415
+
+        return LearnedWaypointPredictor.load(w.checkpoint)
+    if w.predictor == "graph_oracle":
+        from etp_rl.nav.graph_oracle import GraphOracleWaypoints  # noqa: PLC0415
+
+        return GraphOracleWaypoints(max_candidates=5)
+    raise ValueError(f"env.waypoints.predictor={w.predictor!r}; choose depth_geometric, learned or graph_oracle")
+
+
+def make_env(
+    cfg: Any = None,
+    *,
+    worker_id: int = 0,
+    num_workers: int = 1,
+    seed: int | None = None,
+    sim: Simulator | None = None,
+    episodes: Sequence[VLNEpisode] | None = None,
+    gt: Mapping[str, GTTrajectory] | None = None,
+    featurizer=None,
+    waypoint_predictor=None,
+    tokenizer: Tokenizer | None = None,
+    **overrides: Any,
+) -> TopoNavEnv:
+    """Build the env from the ``env`` config (see :class:`EnvConfig`); ``overrides`` are config fields.
+
+    Args:
+        cfg: the ``env`` group (EnvConfig / dict / DictConfig) or None for defaults.
+        worker_id, num_workers: this process's share of the split and id space (multi-process collectors:
+            ``create_env_kwargs=[{"worker_id": w, "num_workers": W}, ...]``).
+        seed: env seed (default 0); each worker offsets its stream by its id.
+        sim, episodes, gt: use these instead of the configured world (``sim.batch_size`` must equal num_envs).
+        featurizer, waypoint_predictor, tokenizer: replace the configured components.
+
+    Examples:
+        >>> env = make_env({"split": "val_unseen", "num_envs": 4, "schedule": "sequential"})  # doctest: +SKIP
+        >>> td = env.reset()
+    """
+    c = env_config(cfg, **overrides)
+    if sim is None or episodes is None:
+        if c.name not in WORLDS:
+            raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")
+        wsim, weps, wgt = WORLDS[c.name](c, c.num_envs, c.split)
+        sim = sim or wsim
+        episodes = episodes if episodes is not None else weps
+        gt = gt if gt is not None else wgt
+    if sim.batch_size != c.num_envs:
+        raise ValueError(f"sim.batch_size={sim.batch_size} != env.num_envs={c.num_envs}")
+    eset = EpisodeSet.build(episodes, max_text_len=c.max_text_len, gt=gt, tokenizer=tokenizer)
+    feat = featurizer or make_featurizer(c.perception.rgb_encoder, rgb_dim=c.perception.rgb_dim,
+                                         efficientnet_input_size=c.perception.efficientnet_input_size,
+                                         max_depth_m=c.sim.depth_max_m, seed=0)
+    pred = waypoint_predictor or _predictor(c)
+    dims = ObsDims(max_text_len=c.max_text_len, max_visited=c.max_visited, max_ghosts=c.max_ghosts,
+                   max_ghost_obs=c.max_ghost_obs)
+    r = c.reward
+    if r.name in ("r2r", "rxr"):
+        rkw = {"success_distance": r.success_distance, "dist_scale": r.dist_scale,
+               "dist_clip": tuple(r.dist_clip) if r.dist_clip is not None else None}
+    else:
+        rkw = {}
+    return TopoNavEnv(
+        sim, eset, feat, pred, dims=dims, max_steps=c.max_steps, schedule=c.schedule, group_size=c.group_size,
+        worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed, back_algo=c.back_algo,
+        tryout=c.tryout, waypoint_aug=c.waypoint_aug, stop_rule=c.stop_rule,
+        expert=Expert(c.expert.mode, c.expert.stop_radius_m, c.expert.expert_cost), reward=r.name,
+        reward_kwargs=rkw, success_distance=c.success_distance, max_path_len=c.max_path_len,
+    )

@@ -1,0 +1,144 @@
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from _box_sim import BoxSim, box_episodes, simple_tokenizer
+from etp_rl.envs import make_env
+from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, NODE_MASK, PAIR_DIST
+
+N_EP = 12
+
+
+def build(B=4, n=N_EP, seed=0, worker_id=0, num_workers=1, **kw):
+    kw.setdefault("max_text_len", 16)
+    return make_env({"num_envs": B, **kw}, sim=BoxSim(B), episodes=box_episodes(n, min_dist=5), gt=None,
+                    tokenizer=simple_tokenizer, seed=seed, worker_id=worker_id, num_workers=num_workers)
+
+
+def expert_policy(td):
+    return td.set("action", td[EXPERT_ACTION].clone())
+
+
+def random_policy(gen):
+    def pol(td):
+        m = td[ACTION_MASK].float()
+        return td.set("action", torch.multinomial(m, 1, generator=gen).squeeze(-1))
+    return pol
+
+
+def play_all(env, policy, max_iters=400):
+    """Sequential schedule: play until every episode finished; returns {dataset_index: metrics dict}."""
+    td = env.reset()
+    res = {}
+    for _ in range(max_iters):
+        out, td = env.step_and_maybe_reset(policy(td))
+        done = out["next", "done"].squeeze(-1) & (out["dataset_index"] >= 0)
+        for r in done.nonzero().flatten().tolist():
+            k = int(out["dataset_index"][r])
+            assert k not in res, f"episode {k} played twice"
+            res[k] = {m: float(v[r]) for m, v in out["next", "metrics"].items()} | {"reward": float(out["next", "reward"][r])}
+        if env.exhausted and not (td["dataset_index"] >= 0).any():
+            break
+    return res
+
+
+@pytest.mark.parametrize("stop_rule", ["in_place", "best_stop_node"])
+def test_check_env_specs(stop_rule):
+    check_env_specs(build(stop_rule=stop_rule))
+
+
+def test_masks_and_illegal_action_raises():
+    env = build()
+    td = env.reset()
+    m, nm = td[ACTION_MASK], td[NODE_MASK]
+    Nv = env.dims.max_visited
+    assert m[:, 0].all() and not m[:, 1:1 + Nv].any() and (m <= nm).all()
+    assert m.gather(1, td[EXPERT_ACTION][:, None]).all()
+    bad = td.clone().set("action", torch.ones(4, dtype=torch.long))  # a visited node: never legal
+    with pytest.raises(ValueError, match="illegal action 1 in row 0"):
+        env.step(bad)
+    for _ in range(10):  # rand_action respects the mask (spec.update_mask)
+        a = env.full_action_spec["action"].rand()
+        assert td[ACTION_MASK].gather(1, a[:, None]).all()
+
+
+def test_sequential_every_episode_once_expert_succeeds_and_random_worse():
+    res = play_all(build(schedule="sequential"), expert_policy)
+    assert sorted(res) == list(range(N_EP))
+    sr = sum(r["success"] for r in res.values()) / N_EP
+    assert sr >= 0.9
+    assert all(r["reward"] > 1.5 for r in res.values() if r["success"])
+    stop = play_all(build(schedule="sequential"), lambda td: td.set("action", torch.zeros(4, dtype=torch.long)))
+    assert sum(r["success"] for r in stop.values()) / N_EP < sr
+    assert all(r["num_steps"] == 1 and r["path_length"] == 0 for r in stop.values())
+
+
+def test_sharded_workers_cover_the_split_once():
+    a = play_all(build(schedule="sequential", worker_id=0, num_workers=2), expert_policy)
+    b = play_all(build(schedule="sequential", worker_id=1, num_workers=2), expert_policy)
+    assert sorted(list(a) + list(b)) == list(range(N_EP)) and not set(a) & set(b)
+
+
+def test_partial_reset_only_touches_requested_rows():
+    env = build()
+    td = env.reset()
+    td = env.step(expert_policy(td))["next"]
+    ids = td["episode_id"].clone()
+    pair = td[PAIR_DIST].clone()
+    # TorchRL semantics: rows with _reset False keep the *input* td's values, so pass the full td
+    r = env.reset(td.clone().set("_reset", torch.tensor([[True], [False], [False], [True]])))
+    assert (r["episode_id"][[1, 2]] == ids[[1, 2]]).all() and (r["episode_id"][[0, 3]] != ids[[0, 3]]).all()
+    assert torch.equal(r[PAIR_DIST][[1, 2]], pair[[1, 2]])
+    assert (r["graph", "step_ids"][[0, 3]].amax(1) == 1).all()  # fresh maps: one visited node
+
+
+def test_seeding_is_reproducible_with_waypoint_aug():
+    def run(seed):
+        env = build(seed=seed, waypoint_aug=True)
+        env.set_seed(seed)
+        return env.rollout(8, expert_policy, break_when_any_done=False)
+    a, b, c = run(3), run(3), run(4)
+    assert torch.equal(a["dataset_index"], b["dataset_index"]) and torch.equal(a[PAIR_DIST], b[PAIR_DIST])
+    assert torch.equal(a["next", "reward"], b["next", "reward"])
+    assert not torch.equal(a["dataset_index"], c["dataset_index"]) or not torch.equal(a[PAIR_DIST], c[PAIR_DIST])
+
+
+def test_returned_tensors_are_not_reused_buffers():
+    env = build()
+    td = env.reset()
+    td[PAIR_DIST].fill_(7.0)
+    out = env.step(expert_policy(env.reset()))
+    assert not (out["next", PAIR_DIST] == 7.0).any()
+
+
+def test_group_mode_slots_share_episodes():
+    env = build(B=6, group_size=3)
+    td = env.reset()
+    ds, gid, eid = td["dataset_index"], td["group_id"], td["episode_id"]
+    assert ds[0] == ds[1] == ds[2] and ds[3] == ds[4] == ds[5] and ds[0] != ds[3]
+    assert gid[0] == gid[2] and gid[0] != gid[3] and len(set(eid.tolist())) == 6
+    # a member resetting alone gets the group's NEXT episode, and so do its partners later
+    r = env.reset(td.clone().set("_reset", torch.tensor([[True], [False], [False], [False], [False], [False]])))
+    first = int(r["group_id"][0])
+    assert first != int(gid[0]) and r["group_id"][1] == gid[1]
+    r = env.reset(r.set("_reset", torch.tensor([[False], [True], [True], [False], [False], [False]])))
+    assert (r["group_id"][:3] == first).all() and (r["dataset_index"][:3] == r["dataset_index"][0]).all()
+
+
+def test_rollout_auto_reset_and_truncation():
+    env = build(max_steps=3, max_visited=4)
+    gen = torch.Generator().manual_seed(0)
+    ro = env.rollout(12, random_policy(gen), break_when_any_done=False)
+    assert ro.batch_size == torch.Size([4, 12])
+    done = ro["next", "done"].squeeze(-1)
+    assert done.any()
+    # at most 3 decisions per episode: the third observation allows STOP only
+    assert (ro["next", "metrics", "num_steps"][done] <= 3).all()
+    assert (ro["next", "terminated"] | ro["next", "truncated"]).eq(ro["next", "done"]).all()
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])
