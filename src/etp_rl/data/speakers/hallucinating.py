@@ -16,6 +16,7 @@ import numpy as np
 
 from ..annotate.local import turn_phrase_class
 from ..annotate.records import ViewpointTruth
+from .description import PathDescription
 
 __all__ = ["HallucinatingSpeaker", "HallucinationConfig", "Hallucinations"]
 
@@ -68,7 +69,7 @@ class HallucinatingSpeaker:
     Examples:
         >>> from etp_rl.data.annotate import Landmark, ViewpointTruth
         >>> t = [ViewpointTruth("hallway", (Landmark("sofa", "left"),)), ViewpointTruth("kitchen")]
-        >>> text, h = HallucinatingSpeaker(HallucinationConfig(1.0, 1.0, 1.0)).speak_with_errors(t, [1.57])
+        >>> text, h = HallucinatingSpeaker(HallucinationConfig(1.0, 1.0, 1.0)).speak_facts_with_errors(t, [1.57])
         >>> "left" in text, "sofa" in text, h.turns_wrong
         (False, False, 1)
     """
@@ -79,11 +80,19 @@ class HallucinatingSpeaker:
         self.cfg = cfg or HallucinationConfig()
         self.seed = int(seed)
 
-    def speak(self, truth: Sequence[ViewpointTruth], rel_next: Sequence[float],
-              rng: np.random.Generator | None = None) -> str:
-        return self.speak_with_errors(truth, rel_next, rng)[0]
+    def speak(self, desc: PathDescription, rng: np.random.Generator | None = None) -> str:
+        """One (noisy) instruction for a path description, like ``ConciseSpeaker.speak``."""
+        return self.speak_with_errors(desc, rng)[0]
 
     def speak_with_errors(
+        self, desc: PathDescription, rng: np.random.Generator | None = None
+    ) -> tuple[str, Hallucinations]:
+        """The instruction and what was changed, from the description's per-viewpoint form."""
+        if not desc.viewpoints:
+            raise ValueError("HallucinatingSpeaker needs PathDescription.viewpoints/rel_next (per-viewpoint form)")
+        return self.speak_facts_with_errors(desc.viewpoints, desc.rel_next, rng)
+
+    def speak_facts_with_errors(
         self, truth: Sequence[ViewpointTruth], rel_next: Sequence[float], rng: np.random.Generator | None = None
     ) -> tuple[str, Hallucinations]:
         """The instruction and the :class:`Hallucinations` injected into it."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..annotate.local import turn_phrase_class
 from ..annotate.records import Landmark, ViewpointTruth
+from .description import PathDescription
 
 __all__ = ["RxRLikeSpeaker"]
 
@@ -53,7 +54,7 @@ class RxRLikeSpeaker:
 
     Examples:
         >>> t = [ViewpointTruth("hallway"), ViewpointTruth("kitchen", (Landmark("sink", "front"),))]
-        >>> s = RxRLikeSpeaker().speak(t, [0.0], [[0, 0, 0], [0, 0, -2]])
+        >>> s = RxRLikeSpeaker().speak_facts(t, [0.0], [[0, 0, 0], [0, 0, -2]])
         >>> "kitchen" in s and "sink" in s
         True
     """
@@ -63,7 +64,13 @@ class RxRLikeSpeaker:
     def __init__(self, seed: int = 0) -> None:
         self.seed = int(seed)
 
-    def speak(
+    def speak(self, desc: PathDescription, rng: np.random.Generator | None = None) -> str:
+        """One instruction for a path description (its per-viewpoint form), like ``ConciseSpeaker.speak``."""
+        if not desc.viewpoints:
+            raise ValueError("RxRLikeSpeaker needs PathDescription.viewpoints/rel_next/positions (per-viewpoint form)")
+        return self.speak_facts(desc.viewpoints, desc.rel_next, np.asarray(desc.positions), rng)
+
+    def speak_facts(
         self,
         truth: Sequence[ViewpointTruth],
         rel_next: Sequence[float],
