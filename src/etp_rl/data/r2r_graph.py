@@ -263,7 +263,7 @@ def _nearest(g: ScanGraph, pts: np.ndarray, floor_tol_m: float) -> tuple[np.ndar
     d = pts[:, None, :] - g.floor_pos[None]  # [P,V,3]
     dxz = np.hypot(d[..., 0], d[..., 2])
     dy = d[..., 1]
-    cost = np.where(np.abs(dy) > floor_tol_m, 1e6 + np.sqrt(dxz**2 + dy**2), dxz)
+    cost = np.where(np.abs(dy) > floor_tol_m, 1e6 + dxz + np.abs(dy), dxz)
     n = cost.argmin(1)
     r = np.arange(len(pts))
     return n, dxz[r, n], dy[r, n]

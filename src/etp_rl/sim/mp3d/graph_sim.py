@@ -221,11 +221,22 @@ class MP3DGraphSim(Simulator):
         points = torch.as_tensor(points, dtype=torch.float32)
         goal = torch.as_tensor(goal, dtype=torch.float32)
         scan = self._scan[idx]
-        pn, _, _ = self.packed.nearest_nodes(scan, points, self.floor_tol_m)  # [K,P]
-        gn, _, _ = self.packed.nearest_nodes(scan, goal[:, None], self.floor_tol_m)  # [K,1]
+        pn = self._nodes_of(scan, points)  # [K,P]
+        gn = self._nodes_of(scan, goal[:, None])  # [K,1]
         p_off = (points - self.packed.floor[self.packed.rows(scan[:, None], pn)]).norm(dim=-1)
         g_off = (goal - self.packed.floor[self.packed.rows(scan, gn[:, 0])]).norm(dim=-1)
         return self.packed.dist(scan[:, None], pn, gn) + p_off + g_off[:, None]
+
+    def _nodes_of(self, scan: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """[K,P] viewpoints of ``points`` [K,P,3]: exact lookup first (the common case: positions handed out by
+        this sim), nearest-on-floor search only for the points that are not viewpoints."""
+        pk = self.packed
+        node = pk.exact_nodes(scan, points)
+        miss = node < 0
+        if bool(miss.any()):
+            sc = scan[:, None].expand(miss.shape)[miss]
+            node[miss] = pk.nearest_nodes(sc, points[miss][:, None], self.floor_tol_m)[0][:, 0]
+        return node
 
     def shortest_path(self, idx: int, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         self._require_placed()

@@ -31,6 +31,17 @@ def _pad_lists(rows: list[np.ndarray], width: int) -> np.ndarray:
     return out
 
 
+_GRID_M = 0.01  # exact-lookup grid
+_BITS = 17  # per coordinate: ±655 m at 1 cm
+
+
+def _position_keys(scan: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    """int64 key of (scan, position rounded to the 1 cm grid); equal keys <=> same scan and grid cell."""
+    q = torch.round(pos.double() / _GRID_M).long() + (1 << (_BITS - 1))
+    q = q.clamp(0, (1 << _BITS) - 1)
+    return (((scan.long() << _BITS | q[..., 0]) << _BITS | q[..., 1]) << _BITS) | q[..., 2]
+
+
 @dataclass(eq=False)
 class PackedGraphs:
     """Packed graphs of ``scans`` (S of them). Shapes: Ntot = sum of V_s, Vmax = max V_s, K = max degree.
@@ -46,6 +57,8 @@ class PackedGraphs:
         nbr: [Ntot,K] long local neighbour indices, -1 padded (file order); nbr_len: [Ntot].
         nbr_len_m: [Ntot,K] float32 edge lengths (0 on padding).
         vis: [Ntot,Kv] long local indices of visible included viewpoints, -1 padded.
+        key_sorted, key_node: sorted int64 keys of (scan, floor point on a 1 cm grid) and their local nodes, for
+            the exact lookup of positions that *are* viewpoints (``exact_nodes``).
     """
 
     scans: list[str]
@@ -63,6 +76,8 @@ class PackedGraphs:
     nbr_len: torch.Tensor
     nbr_len_m: torch.Tensor
     vis: torch.Tensor
+    key_sorted: torch.Tensor
+    key_node: torch.Tensor
 
     @classmethod
     def build(cls, scans: list[str], root: str | Path | None = None) -> PackedGraphs:
@@ -89,13 +104,18 @@ class PackedGraphs:
         for r, v in enumerate(len_rows):
             nbr_len_m[r, : len(v)] = v
         f32 = torch.float32
+        floor = torch.as_tensor(np.concatenate([g.floor_pos for g in graphs]), dtype=f32)
+        scan_of_row = torch.repeat_interleave(torch.arange(len(graphs)), torch.as_tensor(n))
+        keys = _position_keys(scan_of_row, floor)
+        key_sorted, order = keys.sort(stable=True)
+        key_node = torch.arange(len(keys)) - torch.as_tensor(node_off)[scan_of_row]
         return cls(
             scans=list(scans),
             scan_index={s: i for i, s in enumerate(scans)},
             graphs=graphs,
             n_nodes=torch.as_tensor(n),
             node_off=torch.as_tensor(node_off),
-            floor=torch.as_tensor(np.concatenate([g.floor_pos for g in graphs]), dtype=f32),
+            floor=floor,
             cam=torch.as_tensor(np.concatenate([g.cam_pos for g in graphs]), dtype=f32),
             pos_pad=torch.as_tensor(pos_pad),
             dist_flat=torch.as_tensor(np.concatenate([g.dist.ravel() for g in graphs]), dtype=f32),
@@ -105,6 +125,8 @@ class PackedGraphs:
             nbr_len=torch.as_tensor(np.array([len(r) for r in nbr_rows], dtype=np.int64)),
             nbr_len_m=torch.as_tensor(nbr_len_m),
             vis=torch.as_tensor(_pad_lists(vis_rows, max(len(r) for r in vis_rows))),
+            key_sorted=key_sorted,
+            key_node=key_node[order],
         )
 
     # ---- lookups (all vectorised; ``scan`` and node tensors broadcast together) ----
@@ -131,23 +153,39 @@ class PackedGraphs:
         """Hop count between local nodes (broadcast); inf if unreachable."""
         return self.hops_flat[self.dist_off[scan] + a * self.n_nodes[scan] + b]
 
+    def exact_nodes(self, scan: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Local node of each point that is a viewpoint floor point (same 1 cm cell), else -1. Shapes broadcast:
+        ``scan`` [K] or [K,P], ``points`` [K,P,3] -> [K,P]. O(log N) per point (sorted keys)."""
+        sc = scan[:, None].expand(points.shape[:-1]) if scan.dim() == points.dim() - 2 else scan
+        keys = _position_keys(sc, points)
+        i = torch.searchsorted(self.key_sorted, keys).clamp(max=len(self.key_sorted) - 1)
+        return torch.where(self.key_sorted[i] == keys, self.key_node[i], -1)
+
     def nearest_nodes(
         self, scan: torch.Tensor, points: torch.Tensor, floor_tol_m: float = 1.0
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Nearest viewpoint on the right floor for ``points`` [K,P,3] in scans ``scan`` [K].
 
         Among nodes whose floor point is within ``floor_tol_m`` vertically, take the horizontally nearest; if no
-        node is on that floor, fall back to the 3-D nearest. Returns local nodes [K,P], horizontal error [K,P] (m)
+        node is on that floor, fall back to the least horizontal + vertical distance. Returns local nodes [K,P], horizontal error [K,P] (m)
         and vertical offset point.y - node.y [K,P] (m).
         """
-        pos = self.pos_pad[scan]  # [K,Vmax,3], +inf padding
-        d = points[:, :, None, :] - pos[:, None, :, :]  # [K,P,Vmax,3]
-        dxz = torch.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2)
-        dy = d[..., 1]
-        off_floor = dy.abs() > floor_tol_m
-        d3 = torch.sqrt(dxz**2 + dy**2)
-        cost = torch.where(off_floor, 1e6 + d3, dxz)
-        cost = torch.nan_to_num(cost, nan=float("inf"))
-        node = cost.argmin(-1)
-        g = lambda t: t.gather(-1, node[..., None]).squeeze(-1)  # noqa: E731
-        return node, g(dxz), g(dy)
+        shape = points.shape[:-1]
+        pts = points.reshape(-1, 3).float()
+        sc = (scan[:, None].expand(shape) if scan.dim() == 1 and len(shape) == 2 else scan.expand(shape)).reshape(-1)
+        node = torch.empty(pts.shape[0], dtype=torch.long)
+        err = torch.empty(pts.shape[0])
+        dyo = torch.empty(pts.shape[0])
+        # one small dense search per building present (a loop over <= B scans, not over points or nodes)
+        for s in sc.unique().tolist():
+            sel = (sc == s).nonzero().squeeze(1)
+            p = pts[sel]
+            off, n = int(self.node_off[s]), int(self.n_nodes[s])
+            pos = self.floor[off : off + n]
+            dxz = torch.cdist(p[:, [0, 2]], pos[:, [0, 2]], compute_mode="donot_use_mm_for_euclid_dist")  # [m,n]
+            dy = p[:, 1:2] - pos[None, :, 1]
+            cost = torch.where(dy.abs() > floor_tol_m, 1e6 + dxz + dy.abs(), dxz)
+            best = cost.argmin(1)
+            r = torch.arange(len(sel))
+            node[sel], err[sel], dyo[sel] = best, dxz[r, best], dy[r, best]
+        return node.view(shape), err.view(shape), dyo.view(shape)
