@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from etp_rl.sim.base import SimSettings, Simulator
 from etp_rl.sim.house import HouseSim
+from etp_rl.sim.mp3d import MP3DGraphSim
 
-BACKENDS: dict[str, type[Simulator]] = {"house": HouseSim}
+BACKENDS: dict[str, type[Simulator]] = {"house": HouseSim, "mp3d_graph": MP3DGraphSim}
 
-__all__: list[str] = ["BACKENDS", "HouseSim", "SimSettings", "Simulator"]
+__all__: list[str] = ["BACKENDS", "HouseSim", "MP3DGraphSim", "SimSettings", "Simulator"]
