@@ -115,7 +115,12 @@ def test_text_cache_and_text_embeds_key_match_fresh_encoding():
         other = obs(4, seed=6)
         for k in (INPUT_IDS, ATTENTION_MASK):
             td2[k][2:] = other[k][2:]
+        rows = []
+        h = p.text_encoder.register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
         cached = p(td2)
+        p(td2)  # same instructions again: nothing re-encoded
+        h.remove()
+        assert rows == [2]  # only the two reset slots were encoded
         p.clear_text_cache()
         fresh = p(td2)
         text, _ = p.encode_text(td[INPUT_IDS], td[ATTENTION_MASK], td[("instruction", "task_id")])
@@ -125,6 +130,20 @@ def test_text_cache_and_text_embeds_key_match_fresh_encoding():
     fin = torch.isfinite(fresh)
     torch.testing.assert_close(cached[fin], fresh[fin], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(via_key[torch.isfinite(ref)], ref[torch.isfinite(ref)], atol=1e-5, rtol=1e-5)
+
+
+def test_text_cache_invalidated_by_weight_update():
+    p = tiny_planner().eval()
+    td = obs(3, seed=10)
+    with torch.no_grad():
+        before = p(td)
+        p.text_encoder.layers[0].ffn.output.weight.add_(0.5)  # what an optimizer step does (in place)
+        after = p(td)
+        p.clear_text_cache()
+        fresh = p(td)
+    fin = torch.isfinite(before)
+    assert not torch.allclose(before[fin], after[fin])
+    torch.testing.assert_close(after[fin], fresh[fin])
 
 
 def test_text_dedup_encodes_once_per_instruction():

@@ -1,0 +1,345 @@
+"""Planner throughput: batched ``ETPPlanner`` vs a straightforward per-sample implementation (same weights).
+
+Sections (each prints a table; ``--json`` saves everything):
+
+1. ``speed``: graphs/s and peak RSS increase of forward (text encode + navigation) and forward+backward, for
+   the chosen configs at B in ``--batches``, with 10-40 real nodes and 80-150 real text tokens per sample,
+   against a per-sample loop (B=1 calls on unpadded inputs, Python loops over nodes for node features) checked
+   equal to the batched logits.
+2. ``padding``: text encode (+ one navigation forward) on real R2R val_unseen instruction lengths, padded to the
+   batch's longest vs padded to 150 (the reference's ``max_text_len``).
+3. ``bf16``: fp32 vs bf16 autocast at the issue's anchor shape (B=32, L=80, N=30), with the logit error.
+
+Run: ``python benchmarks/bench_planner.py --configs tiny base paper --batches 8 32 --json out.json``.
+Timings are the min (and median) over ``--reps`` interleaved runs after one warm-up, with ``torch.set_num_threads(--threads)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import threading
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+import etp_rl
+from etp_rl.envs.contract import (
+    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, EXPERT_ACTION, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS,
+    RGB_FEATS, STEP_IDS, TASK_ID, VIEW_CAND, ObsDims, synthetic_observation,
+)
+from etp_rl.models import ETPPlanner, PlannerConfig, make_tokenizer, tokenize
+from etp_rl.paths import data_root
+
+CONF = Path(etp_rl.__file__).parent / "conf" / "model"
+PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+# ----------------------------------------------------------------------------- measurement helpers
+class PeakRSS:
+    """Peak resident-set increase (MiB) during a block, sampled from /proc/self/statm every ~1 ms."""
+
+    def __enter__(self):
+        self.base = self.peak = self._rss()
+        self._stop = False
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+        return self
+
+    @staticmethod
+    def _rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * PAGE
+
+    def _run(self):
+        while not self._stop:
+            self.peak = max(self.peak, self._rss())
+            time.sleep(0.001)
+
+    def __exit__(self, *exc):
+        self._stop = True
+        self._t.join()
+        self.peak = max(self.peak, self._rss())
+        self.mib = (self.peak - self.base) / 2**20
+
+
+def timed(fns: dict, reps: int) -> dict[str, dict[str, float]]:
+    """Time several callables *interleaved* (rep 1 of each, rep 2 of each, ...) after one warm-up each, so
+    they share the machine's load. Returns {name: {min_ms, median_ms, mib}}; ``mib`` = peak RSS increase of the
+    first timed rep. The shared machine is noisy, so ``min`` is the headline figure (timeit's advice)."""
+    for fn in fns.values():
+        fn()
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    mem: dict[str, float] = {}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            with PeakRSS() as m:
+                t0 = time.perf_counter()
+                fn()
+                times[k].append(time.perf_counter() - t0)
+            mem.setdefault(k, m.mib)
+    return {k: {"min_ms": min(v) * 1e3, "median_ms": statistics.median(v) * 1e3, "mib": mem[k]}
+            for k, v in times.items()}
+
+
+def load_cfg(name: str, **kw) -> PlannerConfig:
+    d = OmegaConf.to_container(OmegaConf.load(CONF / f"{name}.yaml"))
+    d.update(pretrained_text=None, **kw)  # random weights are fine for speed
+    return PlannerConfig.from_dict(d)
+
+
+def make_batch(cfg: PlannerConfig, B: int, seed: int, *, text_len=None, nodes=None, max_text_len=150):
+    """Synthetic observations with 10-40 real nodes and 80-150 real tokens (or the given fixed sizes)."""
+    g = torch.Generator().manual_seed(seed)
+    dims = ObsDims(max_text_len=max_text_len, max_visited=15, max_ghosts=40, max_ghost_obs=4,
+                   rgb_dim=cfg.rgb_dim, depth_dim=cfg.depth_dim)
+    total = torch.full((B,), nodes) if nodes else torch.randint(10, 41, (B,), generator=g)
+    nv = torch.minimum(torch.randint(3, 12, (B,), generator=g), total - 2)
+    ng = (total - 1 - nv).clamp(1, dims.max_ghosts)
+    tl = torch.full((B,), text_len) if text_len else torch.randint(80, 151, (B,), generator=g)
+    return synthetic_observation(B, dims, num_visited=nv, num_ghosts=ng, text_len=tl, generator=g)
+
+
+# ----------------------------------------------------------------------------- the per-sample baseline
+def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
+    """The same network, written the straightforward way: one sample at a time, no padding, node features
+    gathered with Python loops (as in the reference's map code). Returns [B,N] logits like ``ETPPlanner``."""
+    B, N = td[NODE_MASK].shape
+    Nv = td[RGB_FEATS].shape[1]
+    type_row = p.text_encoder.embeddings.token_type_embeddings.weight[1]
+    rows = []
+    for b in range(B):
+        am = td[ATTENTION_MASK][b]
+        L = int(am.sum())
+        task = td[TASK_ID][b : b + 1]
+        x = p.text_encoder.embeddings(td[INPUT_IDS][b : b + 1, :L], am[None, :L], task)
+        for layer in p.text_encoder.layers:
+            x = layer(x, None)
+        nm = td[NODE_MASK][b]
+        feats = [x.new_zeros(x.shape[-1])]  # STOP
+        toks = {}
+        for v in range(Nv):
+            if nm[1 + v]:
+                t = p.pano_encoder(td[RGB_FEATS][b, v][None], td[DEPTH_FEATS][b, v][None], p.view_angles,
+                                   td[VIEW_CAND][b, v][None], type_row)[0]
+                toks[v] = t
+                feats.append(t.mean(0))
+        for gi in range(td[GHOST_OBS].shape[1]):
+            if nm[1 + Nv + gi]:
+                seen = [toks[int(n)][int(k)] for n, k in td[GHOST_OBS][b, gi].tolist() if n >= 0]
+                feats.append(torch.stack(seen).mean(0))
+        real = [i for i in range(N) if nm[i]]
+        img = torch.stack(feats)[None]
+        graph = p.dpft.embed(img, td[STEP_IDS][b, real][None], task, torch.ones(1, len(real), dtype=torch.bool),
+                             td[POS_FTS][b, real][None])
+        pd = td[PAIR_DIST][b][real][:, real]
+        bias = p.dpft.sprel_linear(pd[..., None]).squeeze(-1)[None, None]
+        for layer in p.dpft.layers:
+            x, graph = layer(x, graph, None, None, bias)
+        refined = p.refine(graph, x, None)
+        logit = p.sap_head(torch.cat([graph, refined], -1))[0]
+        row = logit.new_full((N,), float("-inf"))
+        row[real] = logit
+        rows.append(row.masked_fill(~td[ACTION_MASK][b], float("-inf")))
+    return torch.stack(rows)
+
+
+def nll(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return torch.nn.functional.cross_entropy(logits, target)
+
+
+# ----------------------------------------------------------------------------- sections
+def bench_speed(names, batches, reps, reps_paper, check_b=4):
+    rows = []
+    for name in names:
+        cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
+        torch.manual_seed(0)
+        p = ETPPlanner(cfg).eval()
+        r = reps_paper if name == "paper" else reps
+        # equality check on a small batch (per-sample is slow at paper size)
+        td = make_batch(cfg, check_b, seed=1)
+        with torch.no_grad():
+            a, b = p(td), per_sample_logits(p, td)
+        fin = torch.isfinite(a)
+        assert torch.equal(fin, torch.isfinite(b))
+        err = float((a[fin] - b[fin]).abs().max())
+        assert err < 1e-5, f"{name}: batched vs per-sample logits differ by {err}"
+        for B in batches:
+            td = make_batch(cfg, B, seed=2 + B)
+            tgt = td[EXPERT_ACTION]
+
+            def fwd_batched():
+                with torch.no_grad():
+                    p(td)
+
+            def fwd_single():
+                with torch.no_grad():
+                    per_sample_logits(p, td)
+
+            def bwd_batched():
+                p.zero_grad(set_to_none=True)
+                nll(p(td), tgt).backward()
+
+            def bwd_single():
+                p.zero_grad(set_to_none=True)
+                nll(per_sample_logits(p, td), tgt).backward()
+
+            res = {"config": name, "B": B, "check_max_abs_err": err}
+            tm = timed({"fwd": fwd_batched, "fwd_ps": fwd_single, "fwdbwd": bwd_batched, "fwdbwd_ps": bwd_single}, r)
+            for key, v in tm.items():
+                res[key + "_ms"], res[key + "_median_ms"], res[key + "_mib"] = v["min_ms"], v["median_ms"], v["mib"]
+                res[key + "_gps"] = B / v["min_ms"] * 1e3
+            res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
+            res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
+            print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
+            rows.append(res)
+    return rows
+
+
+def r2r_token_batches(B: int, num: int, seed: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    path = data_root() / "r2r" / "R2R_val_unseen.json"
+    texts = [t for item in json.loads(path.read_text()) for t in item["instructions"]]
+    ids, mask = tokenize(make_tokenizer("minilm"), texts, 150)
+    lens = mask.sum(1).float()
+    print(f"R2R val_unseen: {len(texts)} instructions, tokens mean {lens.mean():.1f}, median "
+          f"{lens.median():.0f}, max {int(lens.max())}, truncated at 150: {(lens >= 150).sum()}", flush=True)
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(num):
+        sel = torch.randperm(len(texts), generator=g)[:B]
+        out.append((ids[sel], mask[sel]))
+    return out, {"num": len(texts), "mean_len": float(lens.mean()), "median_len": float(lens.median())}
+
+
+def bench_padding(name, B, reps, num_batches=3):
+    cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
+    torch.manual_seed(0)
+    p = ETPPlanner(cfg).eval()
+    batches, stats = r2r_token_batches(B, num_batches, seed=0)
+    res = {"config": name, "B": B, **stats, "batch_longest": [int(m.sum(1).max()) for _, m in batches]}
+    task = torch.ones(B, dtype=torch.long)
+    graph_td = make_batch(cfg, B, seed=5)
+    tot = {"text_trim": 0.0, "text_150": 0.0, "step_trim": 0.0, "step_150": 0.0}
+    for ids, mask in batches:
+        def text_trim():
+            with torch.no_grad():
+                return p.encode_text(ids, mask, task)
+
+        def text_150():
+            with torch.no_grad():
+                return p.text_encoder(ids, mask, task), mask
+
+        def step(enc):
+            def f():
+                with torch.no_grad():
+                    t, m = enc()
+                    p.graph_forward(t, m, graph_td)
+            return f
+
+        tm = timed({"text_trim": text_trim, "text_150": text_150, "step_trim": step(text_trim),
+                    "step_150": step(text_150)}, reps)
+        for k in tot:
+            tot[k] += tm[k]["min_ms"] / 1e3
+        with torch.no_grad():
+            a, ma = text_trim()
+            b, _ = text_150()
+        res.setdefault("max_abs_err_trim_vs_150", 0.0)
+        res["max_abs_err_trim_vs_150"] = max(res["max_abs_err_trim_vs_150"],
+                                             float((a[ma] - b[:, : a.shape[1]][ma]).abs().max()))
+    for k, v in tot.items():
+        res[k + "_ms"] = v / num_batches * 1e3
+    res["text_ratio"] = res["text_150_ms"] / res["text_trim_ms"]
+    res["step_ratio"] = res["step_150_ms"] / res["step_trim_ms"]
+    print(json.dumps(res), flush=True)
+    return res
+
+
+def bench_bf16(name, B, reps, L=80, nodes=30):
+    cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
+    torch.manual_seed(0)
+    p = ETPPlanner(cfg).eval()
+    td = make_batch(cfg, B, seed=7, text_len=L, nodes=nodes, max_text_len=L)
+    tgt = td[EXPERT_ACTION]
+    ids, mask, task = td[INPUT_IDS], td[ATTENTION_MASK], td[TASK_ID]
+    res = {"config": name, "B": B, "L": L, "N": nodes}
+    with torch.no_grad():
+        text, tmask = p.encode_text(ids, mask, task)
+    fns = {}
+    for prec in ("fp32", "bf16"):
+        on = prec == "bf16"
+
+        def enc(on=on):
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=on):
+                p.encode_text(ids, mask, task)
+
+        def nav(on=on):
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=on):
+                p.graph_forward(text, tmask, td)
+
+        def navbwd(on=on):
+            p.zero_grad(set_to_none=True)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=on):
+                _, _, logits = p.graph_forward(text, tmask, td)
+            nll(logits, tgt).backward()
+
+        fns.update({f"text_{prec}": enc, f"nav_fwd_{prec}": nav, f"nav_fwdbwd_{prec}": navbwd})
+        p.cfg.autocast_bf16 = on
+        with torch.no_grad():
+            res[f"logits_{prec}"] = p(td)  # full forward (text + navigation) under the config switch
+    p.cfg.autocast_bf16 = False
+    for k, v in timed(fns, reps).items():
+        res[k + "_ms"], res[k + "_median_ms"] = v["min_ms"], v["median_ms"]
+    a, b = res.pop("logits_fp32"), res.pop("logits_bf16")
+    fin = torch.isfinite(a)
+    pa, pb = a.softmax(-1), b.softmax(-1)
+    res["logit_max_abs_err"] = float((a[fin] - b[fin]).abs().max())
+    res["logit_std"] = float(a[fin].std())
+    res["prob_max_abs_err"] = float((pa - pb).abs().max())
+    res["argmax_agree"] = float((a.argmax(-1) == b.argmax(-1)).float().mean())
+    kl = (pa * (pa.clamp_min(1e-30).log() - pb.clamp_min(1e-30).log())).sum(-1)
+    res["kl_fp32_bf16_mean"] = float(kl.mean())
+    for key in ("text", "nav_fwd", "nav_fwdbwd"):
+        res[f"{key}_ratio"] = res[f"{key}_fp32_ms"] / res[f"{key}_bf16_ms"]
+    print(json.dumps(res), flush=True)
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--configs", nargs="+", default=["tiny", "base", "paper"])
+    ap.add_argument("--batches", nargs="+", type=int, default=[8, 32])
+    ap.add_argument("--sections", nargs="+", default=["speed", "padding", "bf16"])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--reps-paper", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--padding-config", default="paper")
+    ap.add_argument("--bf16-config", default="paper")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    out = {"machine": {"cpu": platform.processor() or platform.machine(), "threads": args.threads,
+                       "load_avg_start": os.getloadavg(), "torch": torch.__version__}}
+    t0 = time.time()
+    if "speed" in args.sections:
+        out["speed"] = bench_speed(args.configs, args.batches, args.reps, args.reps_paper)
+    if "padding" in args.sections:
+        r = args.reps_paper if args.padding_config == "paper" else args.reps
+        out["padding"] = bench_padding(args.padding_config, 32, r)
+    if "bf16" in args.sections:
+        r = args.reps_paper if args.bf16_config == "paper" else args.reps
+        out["bf16"] = [bench_bf16(args.bf16_config, B, r) for B in args.batches]
+    out["machine"]["load_avg_end"] = os.getloadavg()
+    out["machine"]["wall_s"] = time.time() - t0
+    print(json.dumps(out["machine"]))
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
