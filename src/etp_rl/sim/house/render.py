@@ -116,6 +116,11 @@ def _gather_k(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return t.gather(1, idx.reshape(idx.shape[0], -1)).reshape(idx.shape)
 
 
+def _flat_gather(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``t.reshape(-1)[idx]`` via ``gather`` (several times faster than advanced indexing on CPU)."""
+    return t.reshape(1, -1).gather(1, idx.reshape(1, -1)).reshape(idx.shape)
+
+
 def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Packed colour [N,H] int32 and z-depth [N,H] of the K x R columns of ``hits``."""
     K, R = hits.dx.shape
@@ -139,7 +144,8 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     g = scene.room_grid
     gi = ((px - scene.grid_origin[:, 0:1]) / scene.grid_cell).long().clamp_(0, g.shape[1] - 1)
     gj = ((pz - scene.grid_origin[:, 1:2]) / scene.grid_cell).long().clamp_(0, g.shape[2] - 1)
-    rtype = _gather_k(scene.room_type, _gather_k(g.reshape(K, -1), gi * g.shape[2] + gj))
+    grow = (scene.scene_row * (g.shape[1] * g.shape[2]))[:, None]
+    rtype = _gather_k(scene.room_type, _flat_gather(g, grow + gi * g.shape[2] + gj))
     a = torch.where(xf, hz, hx)
     aidx = ((a / WALL_PERIOD_M).frac().abs() * WALL_NA).long().clamp_(0, WALL_NA - 1)
     wshade = torch.where(xf, 0.8, 1.0) / (1.0 + 0.045 * hits.s_wall)
@@ -147,7 +153,7 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     T = int(_shaded_wall_table().numel() // (_NS * WALL_NA * WALL_NY))
     base = (((lvl * T + rtype) * WALL_NA + aidx) * WALL_NY).reshape(N, 1)
     yidx = (ywall * (WALL_NY / Hw)).long().clamp_(0, WALL_NY - 1)
-    colour = _shaded_wall_table()[yidx.add_(base)]
+    colour = _flat_gather(_shaded_wall_table(), yidx.add_(base))
     # ---- floor rows: one gather from the house's floor texture; ceiling rows: a shaded constant
     tex = scene.floor
     fxn, fzn = tex.shape[1], tex.shape[2]
@@ -156,7 +162,8 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     foz = ((oz - scene.floor_origin[:, 1:2]) / scene.floor_texel)[..., None]
     fi = torch.addcmul(fox, hits.dx[..., None], sf).long().clamp_(0, fxn - 1)
     fj = torch.addcmul(foz, hits.dz[..., None], sf).long().clamp_(0, fzn - 1)
-    floor_c = tex.reshape(K, -1).gather(1, fi.mul_(fzn).add_(fj).reshape(K, -1)).reshape(N, -1)
+    frow = (scene.scene_row * (fxn * fzn))[:, None, None]
+    floor_c = _flat_gather(tex, fi.mul_(fzn).add_(fj).add_(frow)).reshape(N, -1)
     ceil_row = _shade_packed(torch.full((fl,), (236 << 16) | (236 << 8) | 232, dtype=torch.int32),
                              0.97 / (1.0 + 0.045 * sfc[:fl]))
     bg = torch.cat([ceil_row.expand(N, fl), floor_c], dim=1)

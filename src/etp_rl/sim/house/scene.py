@@ -73,10 +73,12 @@ def scene_tensors(house: House, grid: OccupancyGrid) -> SceneTensors:
 @dataclass
 class SceneBatch:
     """K scenes padded to common sizes: boxes [K,S,6], box_valid [K,S], kind/obj [K,S], rgb/top [K,S] packed,
-    obstacles [K,N,4] + obstacle_valid [K,N], room_grid [K,NX,NZ], grid_origin [K,2], grid_cell float,
-    room_type [K,R], floor [K,FX,FZ] packed, floor_origin [K,2], floor_texel float; box slots
-    ``[:n_wall_slots]`` are walls (or padding), the rest lintels and objects (or padding)."""
+    obstacles [K,N,4] + obstacle_valid [K,N], grid_origin [K,2], grid_cell float, room_type [K,R],
+    floor_origin [K,2], floor_texel float; box slots ``[:n_wall_slots]`` are walls (or padding), the rest
+    lintels and objects (or padding). The rasters are stored once per distinct house (U of them):
+    room_grid [U,NX,NZ], floor [U,FX,FZ] packed; ``scene_row`` [K] says which one each row uses."""
 
+    scene_row: torch.Tensor
     boxes: torch.Tensor
     box_valid: torch.Tensor
     kind: torch.Tensor
@@ -95,9 +97,10 @@ class SceneBatch:
     n_wall_slots: int
 
     def index(self, idx: torch.Tensor) -> "SceneBatch":
-        """The sub-batch of rows ``idx`` [K]."""
-        return SceneBatch(*(getattr(self, f)[idx] if isinstance(getattr(self, f), torch.Tensor) else getattr(self, f)
-                            for f in self.__dataclass_fields__))
+        """The sub-batch of rows ``idx`` [K] (the per-house rasters are shared, not copied)."""
+        shared = ("room_grid", "floor")
+        return SceneBatch(*(getattr(self, f)[idx] if isinstance(getattr(self, f), torch.Tensor) and f not in shared
+                            else getattr(self, f) for f in self.__dataclass_fields__))
 
 
 def _pad(ts: list[torch.Tensor], fill: float) -> torch.Tensor:
@@ -135,17 +138,23 @@ def stack_scenes(scenes: list[SceneTensors]) -> SceneBatch:
                        _pad([torch.ones(o.numel(), dtype=torch.bool) for _, o in secs], False)], dim=1)
     obst = _pad([s.obstacles for s in scenes], _FAR)
     ovalid = _pad([torch.ones(s.obstacles.shape[0], dtype=torch.bool) for s in scenes], False)
-    nx = max(s.room_grid.shape[0] for s in scenes)
-    nz = max(s.room_grid.shape[1] for s in scenes)
-    grid = torch.zeros((len(scenes), nx, nz), dtype=torch.long)
-    for k, s in enumerate(scenes):
-        grid[k, : s.room_grid.shape[0], : s.room_grid.shape[1]] = s.room_grid
-    fx = max(s.floor.shape[0] for s in scenes)
-    fz = max(s.floor.shape[1] for s in scenes)
-    floor = torch.zeros((len(scenes), fx, fz), dtype=torch.int32)
-    for k, s in enumerate(scenes):
-        floor[k, : s.floor.shape[0], : s.floor.shape[1]] = s.floor
+    # per-house rasters are stored once per distinct house; ``scene_row`` maps agents to them
+    uniq: dict[int, int] = {}
+    for s in scenes:
+        uniq.setdefault(id(s), len(uniq))
+    first = {v: s for s in scenes for k, v in [(id(s), uniq[id(s)])]}
+    us = [first[u] for u in range(len(uniq))]
+    nx = max(s.room_grid.shape[0] for s in us)
+    nz = max(s.room_grid.shape[1] for s in us)
+    grid = torch.zeros((len(us), nx, nz), dtype=torch.long)
+    fx = max(s.floor.shape[0] for s in us)
+    fz = max(s.floor.shape[1] for s in us)
+    floor = torch.zeros((len(us), fx, fz), dtype=torch.int32)
+    for u, s in enumerate(us):
+        grid[u, : s.room_grid.shape[0], : s.room_grid.shape[1]] = s.room_grid
+        floor[u, : s.floor.shape[0], : s.floor.shape[1]] = s.floor
     return SceneBatch(
+        scene_row=torch.tensor([uniq[id(s)] for s in scenes], dtype=torch.long),
         boxes=boxes, box_valid=valid, kind=two("kind", -1), obj=two("obj", -1), rgb=two("rgb", 0),
         top=two("top", 0), obstacles=obst, obstacle_valid=ovalid, room_grid=grid,
         grid_origin=torch.tensor([s.grid_origin for s in scenes], dtype=torch.float32),

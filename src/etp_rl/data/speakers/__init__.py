@@ -1,0 +1,20 @@
+"""Instruction speakers for generated episodes (DESIGN §7): concise R2R-like, RxR-like, hallucinating."""
+
+from __future__ import annotations
+
+from .concise import ConciseSpeaker
+from .description import LandmarkMention, PathDescription, PathSegment, turn_class
+from .hallucinating import HallucinatingSpeaker, HallucinationConfig, Hallucinations
+from .rxr_like import RxRLikeSpeaker
+
+__all__ = [
+    "ConciseSpeaker",
+    "LandmarkMention",
+    "PathDescription",
+    "PathSegment",
+    "turn_class",
+    "RxRLikeSpeaker",
+    "HallucinatingSpeaker",
+    "HallucinationConfig",
+    "Hallucinations",
+]
