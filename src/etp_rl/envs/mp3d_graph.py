@@ -146,8 +146,7 @@ def make_r2r_graph_env(
     sim = MP3DGraphSim(batch_size, scans=scans, root=root)
     feat = GraphViewFeaturizer(feature_file, rgb_dim=rgb_dim)
     pred = GraphOracleWaypoints(max_candidates=max_candidates, noise_m=waypoint_noise_m, dropout=waypoint_dropout)
-    env = TopoNavEnv(sim, episodes, feat, pred, dims=dims, max_steps=max_steps, **env_kwargs)
-    # adapter: moves on a graph walk edges (TopoNavEnv builds a FORWARD/TURN controller by default)
-    env.controller = GraphController(sim, env.recorder)
-    return env
+    # moves on a graph walk edges (TopoNavEnv's default controller issues 0.25 m FORWARD / 15° TURN actions)
+    return TopoNavEnv(sim, episodes, feat, pred, dims=dims, max_steps=max_steps, controller_factory=GraphController,
+                      **env_kwargs)
 

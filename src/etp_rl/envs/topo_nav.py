@@ -114,6 +114,8 @@ class TopoNavEnv(EnvBase):
         reward: ``"r2r"``, ``"rxr"``, ``"success"`` or a callable; reward_kwargs go to it.
         success_distance: evaluation success radius (3.0 m).
         max_path_len: low-level positions kept per episode.
+        controller_factory: ``f(sim, recorder) -> controller`` replacing the FORWARD/TURN
+            :class:`LowLevelController` (graph backends walk edges: ``etp_rl.nav.graph_controller``).
     """
 
     def __init__(
@@ -139,6 +141,7 @@ class TopoNavEnv(EnvBase):
         reward_kwargs: dict | None = None,
         success_distance: float = M.SUCCESS_DISTANCE,
         max_path_len: int = 512,
+        controller_factory: Callable[[Simulator, PathRecorder], LowLevelController] | None = None,
     ) -> None:
         B = sim.batch_size
         super().__init__(batch_size=torch.Size([B]), device="cpu")
@@ -166,7 +169,8 @@ class TopoNavEnv(EnvBase):
         Nv, Ng, N = d.max_visited, d.max_ghosts, d.num_nodes
         self.map = TopoMap(B, Nv, Ng, d.max_ghost_obs)
         self.recorder = PathRecorder(B, max_path_len)
-        self.controller = LowLevelController(sim, self.recorder, tryout=tryout)
+        self.controller = (controller_factory(sim, self.recorder) if controller_factory is not None
+                           else LowLevelController(sim, self.recorder, tryout=tryout))
         self.subgoals = SubgoalTracker(B, episodes.ref.shape[1])
         self._gen = torch.Generator().manual_seed(seed)
         # per-slot episode state
@@ -303,48 +307,42 @@ class TopoNavEnv(EnvBase):
         self._refresh_obs(idx)
 
     def _refresh_obs(self, idx: torch.Tensor) -> None:
-        """Rebuild the cached observation (all rows' graph features; expert for rows ``idx``)."""
+        """Rebuild rows ``idx`` of the cached observation (graph features, masks, expert)."""
         t0 = time.perf_counter()
         d = self.dims
         B, Nv = self.batch_size[0], d.max_visited
-        dist = self.map.distances()
-        heading = self.sim.yaws.clone()
-        f = self.map.features(self.cur_node, heading, dist)
+        cur = self.cur_node[idx]
+        dist = self.map.distances(idx)
+        f = self.map.features(cur, self.sim.yaws[idx], dist, rows=idx)
         t1 = time.perf_counter()
-        # expert on rows idx
         E = self.episodes
-        if self._obs is None:
-            expert = torch.zeros(B, dtype=torch.long)
-        else:
-            expert = self._obs[EXPERT_ACTION].clone()
-        if idx.numel():
-            sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
-            gpath = dist["vg"][idx, self.cur_node[idx]]
-            e = self.expert(self.sim, idx, E.goal[self.ep_index[idx]], self.map.g_real[idx], self.map.g_alive[idx],
-                            gpath, sg)
-            expert[idx] = torch.where(e > 0, e + Nv, 0)
-        last = self.num_decisions >= self.max_steps - 1
+        ep = self.ep_index[idx]
+        sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
+        gpath = dist["vg"][torch.arange(idx.numel()), cur]  # [K,Ng] graph distance to each ghost
+        e = self.expert(self.sim, idx, E.goal[ep], self.map.g_real[idx], self.map.g_alive[idx], gpath, sg)
+        last = self.num_decisions[idx] >= self.max_steps - 1  # decision max_steps: STOP only (forced stop)
+        expert = torch.where((e > 0) & ~last, e + Nv, 0)
         amask = f["node_mask"].clone()
         amask[:, 1:1 + Nv] = False
         amask[:, 1 + Nv:] &= ~last[:, None]
-        expert = torch.where(last, 0, expert)
         t2 = time.perf_counter()
-        ep = self.ep_index
-        obs = {
+        rows = {
             INPUT_IDS: E.input_ids[ep], ATTENTION_MASK: E.attention_mask[ep], TASK_ID: E.task_id[ep],
-            RGB_FEATS: self.rgb_buf.clone(), DEPTH_FEATS: self.depth_buf.clone(),
-            VIEW_CAND: self.map.view_cand.clone(), GHOST_OBS: self.map.g_obs.clone(),
+            RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx],
+            VIEW_CAND: self.map.view_cand[idx], GHOST_OBS: self.map.g_obs[idx],
             POS_FTS: f["pos_fts"], PAIR_DIST: f["pair_dist"], STEP_IDS: f["step_ids"], NODE_MASK: f["node_mask"],
-            CURRENT_NODE: self.cur_node + 1, ACTION_MASK: amask, EXPERT_ACTION: expert,
-            EPISODE_ID: self.ids[:, 0].clone(), GROUP_ID: self.ids[:, 1].clone(), DATASET_INDEX: self.ids[:, 2].clone(),
+            CURRENT_NODE: cur + 1, ACTION_MASK: amask, EXPERT_ACTION: expert,
+            EPISODE_ID: self.ids[idx, 0], GROUP_ID: self.ids[idx, 1], DATASET_INDEX: self.ids[idx, 2],
         }
+        rows.update({("metrics", k): torch.zeros(idx.numel()) for k in METRIC_KEYS})
+        rows = TensorDict(rows, batch_size=[idx.numel()])
         if self._obs is None:
-            obs.update({("metrics", k): torch.zeros(B) for k in METRIC_KEYS})
-            self._obs = TensorDict(obs, batch_size=[B])
+            if idx.numel() != B:
+                raise RuntimeError("the first observation must cover every row")
+            self._obs = rows
         else:
-            self._obs.update(obs)
-            self._obs["metrics"][idx] = 0.0
-        self._update_action_mask(amask)
+            self._obs[idx] = rows
+        self._update_action_mask(self._obs[ACTION_MASK])
         self.timings["map"] += t1 - t0
         self.timings["expert"] += t2 - t1
 
@@ -361,7 +359,7 @@ class TopoNavEnv(EnvBase):
         stepping = tensordict.get("_step", None)
         stepping = torch.ones(B, dtype=torch.bool) if stepping is None else stepping.reshape(B).clone()
         stepping &= ~self.finished
-        amask = self._obs[ACTION_MASK]
+        amask = self._obs[ACTION_MASK].clone()
         bad = stepping & ~amask.gather(1, action.clamp(0, d.num_nodes - 1)[:, None]).squeeze(1)
         bad |= stepping & ((action < 0) | (action >= d.num_nodes))
         if bool(bad.any()):
