@@ -14,11 +14,11 @@ Run: ``python benchmarks/bench_planner.py --configs tiny base paper --batches 8 
 Timings are the min (and median) over ``--reps`` interleaved runs after one warm-up, with ``torch.set_num_threads(--threads)``.
 """
 
+# ruff: noqa: B023  (the timed closures are called inside the loop iteration that defines them)
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
@@ -31,8 +31,21 @@ from omegaconf import OmegaConf
 
 import etp_rl
 from etp_rl.envs.contract import (
-    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, EXPERT_ACTION, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS,
-    RGB_FEATS, STEP_IDS, TASK_ID, VIEW_CAND, ObsDims, synthetic_observation,
+    ACTION_MASK,
+    ATTENTION_MASK,
+    DEPTH_FEATS,
+    EXPERT_ACTION,
+    GHOST_OBS,
+    INPUT_IDS,
+    NODE_MASK,
+    PAIR_DIST,
+    POS_FTS,
+    RGB_FEATS,
+    STEP_IDS,
+    TASK_ID,
+    VIEW_CAND,
+    ObsDims,
+    synthetic_observation,
 )
 from etp_rl.models import ETPPlanner, PlannerConfig, make_tokenizer, tokenize
 from etp_rl.paths import data_root

@@ -11,8 +11,8 @@ DIMS = ObsDims(max_text_len=40, max_visited=6, max_ghosts=8, max_ghost_obs=3, rg
 
 
 def tiny_cfg(**kw) -> PlannerConfig:
-    base = dict(hidden_size=32, num_heads=4, ffn_size=64, num_text_layers=2, num_pano_layers=1,
-                num_dpft_layers=2, vocab_size=30522, rgb_dim=DIMS.rgb_dim, depth_dim=DIMS.depth_dim)
+    base = {"hidden_size": 32, "num_heads": 4, "ffn_size": 64, "num_text_layers": 2, "num_pano_layers": 1,
+                "num_dpft_layers": 2, "vocab_size": 30522, "rgb_dim": DIMS.rgb_dim, "depth_dim": DIMS.depth_dim}
     base.update(kw)
     return PlannerConfig(**base)
 

@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _models_common import DIMS, obs, tiny_planner
 from tensordict import TensorDict
 
-from _models_common import DIMS, obs, tiny_planner
 from etp_rl.envs.contract import (
-    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS,
-    STEP_IDS, VIEW_CAND, ObsDims,
+    ACTION_MASK,
+    ATTENTION_MASK,
+    DEPTH_FEATS,
+    GHOST_OBS,
+    INPUT_IDS,
+    NODE_MASK,
+    PAIR_DIST,
+    POS_FTS,
+    RGB_FEATS,
+    STEP_IDS,
+    VIEW_CAND,
+    ObsDims,
 )
 from etp_rl.models import TEXT_EMBEDS
 
@@ -137,7 +147,8 @@ def test_text_cache_invalidated_by_weight_update():
     td = obs(3, seed=10)
     with torch.no_grad():
         before = p(td)
-        p.text_encoder.layers[0].ffn.output.weight.add_(0.5)  # what an optimizer step does (in place)
+        w = p.text_encoder.layers[0].ffn.output.weight
+        w.add_(torch.randn(w.shape, generator=torch.Generator().manual_seed(0)))  # in place, like an optimizer
         after = p(td)
         p.clear_text_cache()
         fresh = p(td)

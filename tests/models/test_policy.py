@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _models_common import obs, tiny_planner
 from tensordict.nn import InteractionType
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from _models_common import obs, tiny_planner
 from etp_rl.envs.contract import ACTION_MASK
 from etp_rl.models import PARTS, RFT_TRAINABLE, freeze, make_actor, make_policy_module
 

@@ -6,16 +6,21 @@ import os
 
 import pytest
 import torch
-
 from _models_common import tiny_cfg
+
 from etp_rl.models import (
-    ETPPlanner, PlannerConfig, TextEncoder, load_pretrained_text_encoder, make_tokenizer, resolve_pretrained_path,
+    ETPPlanner,
+    PlannerConfig,
+    TextEncoder,
+    load_pretrained_text_encoder,
+    make_tokenizer,
+    resolve_pretrained_path,
     tokenize,
 )
 
 os.environ["HF_HUB_OFFLINE"] = "1"
-MINILM = dict(hidden_size=384, num_heads=12, ffn_size=1536, num_text_layers=6, num_pano_layers=1,
-              num_dpft_layers=1)
+MINILM = {"hidden_size": 384, "num_heads": 12, "ffn_size": 1536, "num_text_layers": 6, "num_pano_layers": 1,
+              "num_dpft_layers": 1}
 
 
 @pytest.fixture(scope="module")

@@ -5,14 +5,36 @@ from __future__ import annotations
 from etp_rl.models.config import PlannerConfig
 from etp_rl.models.planner import PARTS, TEXT_EMBEDS, ETPPlanner, make_planner
 from etp_rl.models.policy import (
-    LOGITS_KEY, RFT_TRAINABLE, PlannerPolicy, freeze, make_actor, make_policy_module,
+    LOGITS_KEY,
+    RFT_TRAINABLE,
+    PlannerPolicy,
+    freeze,
+    make_actor,
+    make_policy_module,
 )
 from etp_rl.models.text_encoder import (
-    TextEncoder, load_pretrained_text_encoder, make_tokenizer, resolve_pretrained_path, tokenize,
+    TextEncoder,
+    load_pretrained_text_encoder,
+    make_tokenizer,
+    resolve_pretrained_path,
+    tokenize,
 )
 
 __all__ = [
-    "PlannerConfig", "ETPPlanner", "make_planner", "PARTS", "TEXT_EMBEDS",
-    "PlannerPolicy", "make_policy_module", "make_actor", "freeze", "RFT_TRAINABLE", "LOGITS_KEY",
-    "TextEncoder", "load_pretrained_text_encoder", "make_tokenizer", "resolve_pretrained_path", "tokenize",
+    "LOGITS_KEY",
+    "PARTS",
+    "RFT_TRAINABLE",
+    "TEXT_EMBEDS",
+    "ETPPlanner",
+    "PlannerConfig",
+    "PlannerPolicy",
+    "TextEncoder",
+    "freeze",
+    "load_pretrained_text_encoder",
+    "make_actor",
+    "make_planner",
+    "make_policy_module",
+    "make_tokenizer",
+    "resolve_pretrained_path",
+    "tokenize",
 ]

@@ -15,7 +15,7 @@ from etp_rl.models.config import PlannerConfig
 from etp_rl.models.layers import BertAttentionBlock, FeedForward
 from etp_rl.models.text_encoder import task_drop_keep
 
-__all__ = ["GraphEmbedding", "DPFTLayer", "DPFTEncoder"]
+__all__ = ["DPFTEncoder", "DPFTLayer", "GraphEmbedding"]
 
 
 class GraphEmbedding(nn.Module):

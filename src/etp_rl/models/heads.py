@@ -9,7 +9,7 @@ from torch import nn
 from etp_rl.models.config import PlannerConfig
 from etp_rl.models.layers import MultiHeadAttention
 
-__all__ = ["TextGuidedRefinement", "SAPHead", "MLMHead"]
+__all__ = ["MLMHead", "SAPHead", "TextGuidedRefinement"]
 
 
 class TextGuidedRefinement(nn.Module):

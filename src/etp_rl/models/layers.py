@@ -12,12 +12,12 @@ import torch.nn.functional as F
 from torch import nn
 
 __all__ = [
-    "additive_key_mask",
-    "MultiHeadAttention",
-    "FeedForward",
     "BertAttentionBlock",
     "BertLayer",
+    "FeedForward",
+    "MultiHeadAttention",
     "PreLNLayer",
+    "additive_key_mask",
 ]
 
 

@@ -23,8 +23,19 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from etp_rl.envs.contract import (
-    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS,
-    STEP_IDS, TASK_ID, VIEW_CAND, view_angle_features,
+    ACTION_MASK,
+    ATTENTION_MASK,
+    DEPTH_FEATS,
+    GHOST_OBS,
+    INPUT_IDS,
+    NODE_MASK,
+    PAIR_DIST,
+    POS_FTS,
+    RGB_FEATS,
+    STEP_IDS,
+    TASK_ID,
+    VIEW_CAND,
+    view_angle_features,
 )
 from etp_rl.models.config import PlannerConfig
 from etp_rl.models.graph import DPFTEncoder
@@ -33,7 +44,7 @@ from etp_rl.models.layers import additive_key_mask
 from etp_rl.models.panorama import PanoramaEncoder
 from etp_rl.models.text_encoder import TextEncoder, load_pretrained_text_encoder
 
-__all__ = ["ETPPlanner", "TEXT_EMBEDS", "PARTS", "make_planner"]
+__all__ = ["PARTS", "TEXT_EMBEDS", "ETPPlanner", "make_planner"]
 
 log = logging.getLogger(__name__)
 
@@ -156,7 +167,7 @@ class ETPPlanner(nn.Module):
             emb = self._encode_keys(uniq)
         else:
             Lmax = max(uniq.shape[1], c["keys"].shape[1])
-            pad = lambda k: nn.functional.pad(k, (0, Lmax - k.shape[1]), value=-1)  # noqa: E731
+            pad = lambda k: nn.functional.pad(k, (0, Lmax - k.shape[1]), value=-1)
             uk, ck = pad(uniq), pad(c["keys"])
             eq = (uk[:, None, :] == ck[None, :, :]).all(-1)  # [U,K]
             hit, which = eq.any(1), eq.float().argmax(1)
@@ -207,7 +218,7 @@ class ETPPlanner(nn.Module):
         # compact: real nodes first (stable), trimmed to the batch's largest real count
         Nc = int(node_mask.sum(1).max())
         idx = torch.argsort((~node_mask).to(torch.int8), dim=1, stable=True)[:, :Nc]  # [B,Nc]
-        take = lambda x: x.gather(1, idx.view(B, Nc, *([1] * (x.dim() - 2))).expand(B, Nc, *x.shape[2:]))  # noqa: E731
+        take = lambda x: x.gather(1, idx.view(B, Nc, *([1] * (x.dim() - 2))).expand(B, Nc, *x.shape[2:]))
         mask_c = take(node_mask)
         pair = obs[PAIR_DIST].gather(1, idx[:, :, None].expand(B, Nc, N)).gather(2, idx[:, None, :].expand(B, Nc, Nc))
         graph = self.dpft.embed(take(img), take(obs[STEP_IDS]), obs[TASK_ID], mask_c, take(obs[POS_FTS]).to(img.dtype))

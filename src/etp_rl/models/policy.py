@@ -24,12 +24,22 @@ from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
 from etp_rl.envs.contract import (
-    ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, GHOST_OBS, INPUT_IDS, NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS,
-    STEP_IDS, TASK_ID, VIEW_CAND,
+    ACTION_MASK,
+    ATTENTION_MASK,
+    DEPTH_FEATS,
+    GHOST_OBS,
+    INPUT_IDS,
+    NODE_MASK,
+    PAIR_DIST,
+    POS_FTS,
+    RGB_FEATS,
+    STEP_IDS,
+    TASK_ID,
+    VIEW_CAND,
 )
 from etp_rl.models.planner import PARTS, ETPPlanner
 
-__all__ = ["PlannerPolicy", "make_policy_module", "make_actor", "freeze", "RFT_TRAINABLE", "LOGITS_KEY"]
+__all__ = ["LOGITS_KEY", "RFT_TRAINABLE", "PlannerPolicy", "freeze", "make_actor", "make_policy_module"]
 
 LOGITS_KEY = "logits"
 RFT_TRAINABLE = ("dpft", "refine", "sap_head")

@@ -24,9 +24,9 @@ from etp_rl.models.layers import BertLayer, additive_key_mask
 __all__ = [
     "TextEmbeddings",
     "TextEncoder",
-    "resolve_pretrained_path",
     "load_pretrained_text_encoder",
     "make_tokenizer",
+    "resolve_pretrained_path",
     "tokenize",
 ]
 
