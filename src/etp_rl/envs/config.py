@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from etp_rl.envs.mp3d_graph_config import GraphWorldConfig
+
 __all__ = ["EnvConfig", "SimConfig", "PerceptionConfig", "WaypointConfig", "ExpertConfig", "RewardFnConfig"]
 
 
@@ -67,7 +69,7 @@ class RewardFnConfig:
 @dataclass
 class EnvConfig:
     name: str = "house"
-    """World backend: house | mp3d."""
+    """World backend: house | r2r_graph (real R2R on the MP3D graphs)."""
     world: str = "house_default"
     """House world folder under envs/ (house backend)."""
     split: str = "train"
@@ -95,3 +97,5 @@ class EnvConfig:
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     reward: RewardFnConfig = field(default_factory=RewardFnConfig)
+    graph: GraphWorldConfig = field(default_factory=GraphWorldConfig)
+    """MP3D-graph world options (``name: r2r_graph``)."""

@@ -106,6 +106,10 @@ def make_env(
         >>> td = env.reset()
     """
     c = env_config(cfg, **overrides)
+    if c.name == "r2r_graph" and sim is None:
+        from etp_rl.envs.mp3d_graph import make_r2r_graph_env_from_config  # noqa: PLC0415
+
+        return make_r2r_graph_env_from_config(c, worker_id=worker_id, num_workers=num_workers, seed=seed)
     if sim is None or episodes is None:
         if c.name not in WORLDS:
             raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")

@@ -30,7 +30,7 @@ from etp_rl.nav.graph_oracle import GraphOracleWaypoints
 from etp_rl.perception.graph_features import GraphViewFeaturizer
 from etp_rl.sim.mp3d import MP3DGraphSim
 
-__all__ = ["graph_episode_set", "load_graph_split", "make_r2r_graph_env", "densify"]
+__all__ = ["graph_episode_set", "load_graph_split", "make_r2r_graph_env", "make_r2r_graph_env_from_config", "densify"]
 
 logger = logging.getLogger(__name__)
 
@@ -150,3 +150,24 @@ def make_r2r_graph_env(
     return TopoNavEnv(sim, episodes, feat, pred, dims=dims, max_steps=max_steps, controller_factory=GraphController,
                       **env_kwargs)
 
+
+
+def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None
+                                   ) -> TopoNavEnv:
+    """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here)."""
+    from etp_rl.nav.expert import Expert  # noqa: PLC0415
+
+    g, r = cfg.graph, cfg.reward
+    dims = ObsDims(max_text_len=cfg.max_text_len, max_visited=cfg.max_visited, max_ghosts=cfg.max_ghosts,
+                   max_ghost_obs=cfg.max_ghost_obs)
+    rkw = ({"success_distance": r.success_distance, "dist_scale": r.dist_scale,
+            "dist_clip": tuple(r.dist_clip) if r.dist_clip is not None else None} if r.name in ("r2r", "rxr") else {})
+    return make_r2r_graph_env(
+        cfg.split, cfg.num_envs, source=g.source, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
+        max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m, waypoint_dropout=g.waypoint_dropout,
+        dims=dims, max_steps=cfg.max_steps, limit=g.limit, schedule=cfg.schedule, group_size=cfg.group_size,
+        worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed, back_algo=cfg.back_algo,
+        waypoint_aug=cfg.waypoint_aug, stop_rule=cfg.stop_rule,
+        expert=Expert(cfg.expert.mode, cfg.expert.stop_radius_m, cfg.expert.expert_cost), reward=r.name,
+        reward_kwargs=rkw, success_distance=cfg.success_distance, max_path_len=cfg.max_path_len,
+    )
