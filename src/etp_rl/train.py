@@ -20,6 +20,9 @@ log = logging.getLogger(__name__)
 __all__ = ["main", "run_stage"]
 
 
+STAGE_MODULES = {"pretrain": "pretrain", "sft": "sft", "rft": "rft", "eval": "evaluate"}
+
+
 class StageNotBuiltError(RuntimeError):
     """Raised for a stage whose implementation does not exist yet (never a stub that pretends to train)."""
 
@@ -27,7 +30,7 @@ class StageNotBuiltError(RuntimeError):
 def run_stage(cfg: DictConfig) -> object:
     """Import ``etp_rl.stages.<cfg.stage.name>`` and call its ``run(cfg)``."""
     name = cfg.stage.name
-    module_name = f"etp_rl.stages.{name}"
+    module_name = f"etp_rl.stages.{STAGE_MODULES.get(name, name)}"
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as err:

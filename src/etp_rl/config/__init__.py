@@ -7,12 +7,12 @@ from hydra.core.config_store import ConfigStore
 from .evaluate import EvalConfig
 from .optim import OptimConfig
 from .pretrain import PretrainConfig, PretrainSource
-from .rft import AdvantageConfig, GRPOLossConfig, RewardConfig, RFTConfig
+from .rft import AdvantageConfig, GRPOLossConfig, RFTConfig
 from .sft import SFTConfig
 
 __all__ = [
     "AdvantageConfig", "EvalConfig", "GRPOLossConfig", "OptimConfig", "PretrainConfig", "PretrainSource",
-    "RFTConfig", "RewardConfig", "SFTConfig", "register_configs",
+    "RFTConfig", "SFTConfig", "register_configs",
 ]
 
 

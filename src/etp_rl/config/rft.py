@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from .optim import OptimConfig
 
-__all__ = ["RFTConfig", "GRPOLossConfig", "AdvantageConfig", "RewardConfig"]
+__all__ = ["RFTConfig", "GRPOLossConfig", "AdvantageConfig"]
 
 
 @dataclass
@@ -38,17 +38,6 @@ class AdvantageConfig:
 
 
 @dataclass
-class RewardConfig:
-    form: str = "r2r"
-    """r2r: SPL + S + (1 - d/dist_scale); rxr: nDTW + SDTW + SPL + (1 - d/dist_scale)."""
-    success_distance: float = 1.5
-    """Reference 1.5 m inside the reward (evaluation stays at 3.0 m)."""
-    dist_scale: float = 6.0
-    dist_clip: list[float] | None = None
-    """null = unclipped (reference); e.g. [-1, 1]."""
-
-
-@dataclass
 class RFTConfig:
     num_iters: int = 40
     """Iterations (reference 500 for R2R)."""
@@ -76,9 +65,11 @@ class RFTConfig:
     select_metric: str = "sr+spl"
     loss: GRPOLossConfig = field(default_factory=GRPOLossConfig)
     advantage: AdvantageConfig = field(default_factory=AdvantageConfig)
-    reward: RewardConfig = field(default_factory=RewardConfig)
     optim: OptimConfig = field(
         default_factory=lambda: OptimConfig(lr=2e-5, warmup_steps=0, decay="cosine", min_lr_ratio=0.25,
                                             max_grad_norm=2.0)
     )
-    """Reference: lr 2e-5, no warm-up, cosine to 0.25, clip 2.0."""
+    """Reference: lr 2e-5, no warm-up, cosine to 0.25, clip 2.0.
+
+    The reward (form, 1.5 m success radius, distance scale/clip) is ``env.reward``: it is part of the env.
+    """

@@ -8,6 +8,3 @@ dropout_in_frozen: false
 loss:
   kl_estimator: exact
   aggregation: trajectory_mean
-reward:
-  success_distance: 3.0
-  dist_clip: [-1.0, 1.0]

@@ -1,0 +1,112 @@
+"""``stage=eval``: evaluate a checkpoint (or a trivial policy) on a split, every episode exactly once.
+
+Writes into the run folder: ``episodes.jsonl`` (one row per episode, appended as episodes finish, so a killed
+evaluation resumes with ``resume=true`` without redoing them), ``metrics.json`` and ``metrics.md`` (NE, OSR,
+SR, SPL, nDTW, SDTW, ...), ``info.json`` (dataset, split, checkpoint, policy) and top-down pictures of the first
+episodes (house world).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import random
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+
+from etp_rl.models import make_actor
+from etp_rl.models.baselines import make_baseline
+from etp_rl.runtime import read_jsonl
+from etp_rl.stages.common import aggregate_rows, build_env, build_planner, evaluate, load_planner_weights, start_run
+
+__all__ = ["run", "evaluate_checkpoint", "metrics_table"]
+
+log = logging.getLogger(__name__)
+
+TABLE_KEYS = (("NE", "distance_to_goal"), ("OSR", "oracle_success"), ("SR", "success"), ("SPL", "spl"),
+              ("nDTW", "ndtw"), ("SDTW", "sdtw"), ("TL", "path_length"), ("steps", "num_steps"))
+
+
+def metrics_table(rows: dict[str, dict[str, float]]) -> str:
+    """Markdown table, one line per named result (``{name: summary}``)."""
+    head = "| | " + " | ".join(k for k, _ in TABLE_KEYS) + " | episodes |\n"
+    head += "|---" * (len(TABLE_KEYS) + 2) + "|\n"
+    lines = [f"| {name} | " + " | ".join(f"{s[m]:.3f}" for _, m in TABLE_KEYS) + f" | {int(s['num_episodes'])} |"
+             for name, s in rows.items()]
+    return head + "\n".join(lines) + "\n"
+
+
+def _shuffled_instructions(env) -> None:
+    """Give each episode another episode's instruction (a derangement; seeded), in place."""
+    E = env.episodes
+    n = len(E)
+    order = torch.randperm(n, generator=torch.Generator().manual_seed(0))
+    src = torch.empty(n, dtype=torch.long)
+    src[order] = order.roll(1)  # episode order[i] takes order[i-1]'s instruction: nobody keeps its own
+    for k in ("input_ids", "attention_mask", "task_id"):
+        setattr(E, k, getattr(E, k)[src].clone())
+
+
+def evaluate_checkpoint(cfg: DictConfig, run_dir: Path, *, resume: bool = False) -> dict[str, Any]:
+    """Run the evaluation described by ``cfg.eval`` into ``run_dir``; returns the summary."""
+    e = cfg.eval
+    out_rows = run_dir / "episodes.jsonl"
+    done = read_jsonl(out_rows) if resume else []
+    done_ids = {r["episode_id"] for r in done}
+    if not resume:
+        out_rows.unlink(missing_ok=True)
+    env = build_env(cfg, split=e.split, num_envs=e.num_envs, schedule="sequential", back_algo="control",
+                    seed=int(cfg.seed), episode_filter=lambda ep: ep.episode_id not in done_ids,
+                    max_episodes=e.num_episodes)
+    if e.shuffle_instructions:
+        _shuffled_instructions(env)
+    if e.policy == "planner":
+        if not cfg.get("init_from"):
+            raise ValueError("stage=eval with eval.policy=planner needs init_from=<checkpoint file or run folder>")
+        planner = build_planner(cfg, env)
+        load_planner_weights(planner, cfg.init_from)
+        policy = make_actor(planner.eval())
+    else:
+        policy = make_baseline(e.policy, seed=int(cfg.seed))
+    pictures = run_dir / "pictures"
+    drawn = [len(list(pictures.glob("*.png"))) if pictures.exists() else 0]
+
+    def on_episode(row: dict[str, Any], env_) -> None:
+        slot = row.pop("_slot")
+        with open(out_rows, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        if drawn[0] < e.num_pictures and hasattr(env_.sim, "house"):
+            from etp_rl.sim.house import save_topdown  # noqa: PLC0415  (house world only)
+
+            n = int(env_.recorder.lengths[slot])
+            path = env_.recorder.path[slot, :n].numpy()
+            ds = row["dataset_index"]
+            ref = env_.episodes.ref[ds, : int(env_.episodes.ref_len[ds])].numpy()
+            ep = env_.episodes.episodes[ds]
+            title = (f"{ep.scene_id} ep {ep.episode_id}: SR {row['success']:.0f}  SPL {row['spl']:.2f}  "
+                     f"NE {row['distance_to_goal']:.1f} m")
+            save_topdown(pictures / f"episode_{ep.episode_id}.png", env_.sim.house(slot), trajectory=path,
+                         reference_path=ref, title=title, instruction=ep.instruction.instruction_text)
+            drawn[0] += 1
+
+    summary, rows = evaluate(env, policy, on_episode=on_episode, desc=f"eval {e.split}")
+    summary = aggregate_rows(done + rows)
+    info = {"world": cfg.env.get("world"), "env": cfg.env.name, "split": e.split, "policy": e.policy,
+            "checkpoint": str(cfg.get("init_from")), "shuffle_instructions": bool(e.shuffle_instructions),
+            "num_episodes": summary["num_episodes"], "resumed_from": len(done)}
+    (run_dir / "info.json").write_text(json.dumps(info, indent=2))
+    (run_dir / "metrics.json").write_text(json.dumps(summary, indent=2))
+    (run_dir / "metrics.md").write_text(metrics_table({f"{e.policy} on {e.split}": summary}))
+    log.info("eval %s on %s: %s", e.policy, e.split, json.dumps({k: round(v, 4) for k, v in summary.items()}))
+    return summary
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    ctx = start_run(cfg)
+    random.seed(int(cfg.seed))
+    summary = evaluate_checkpoint(cfg, ctx.run_dir, resume=ctx.resume)
+    print(metrics_table({f"{cfg.eval.policy} on {cfg.eval.split}": summary}))
+    return summary

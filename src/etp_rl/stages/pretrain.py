@@ -1,0 +1,139 @@
+"""``stage=pretrain``: offline joint pretraining with SAP and MLM (spec etpr1_reference §6).
+
+Expert trajectories of the training split are rendered once through ``TopoNavEnv`` into self-contained
+step observations (``pretrain_data``). Each optimiser step draws a batch of partial trajectories (STOP target
+with probability ``stop_prob``) and minimises ``sap_weight * SAP + mlm_weight * MLM`` (MLM: 15 % of the
+instruction tokens masked with the 80/10/10 rule, predicted from the DPFT text stream). The checkpoint is chosen
+on SAP + MLM accuracy on ``val_split`` (val_seen, not the reported split); the reported split's accuracies
+are written at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from tqdm.auto import tqdm
+
+from etp_rl.envs.contract import ACTION_MASK, ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS, TASK_ID
+from etp_rl.models import ETPPlanner
+from etp_rl.objectives.pretrain import mask_tokens, mlm_loss, sap_loss
+from etp_rl.runtime import (
+    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
+)
+from etp_rl.stages.common import build_env, build_planner, resume_or_init, start_run
+from etp_rl.stages.pretrain_data import ExpertSteps, collect_expert_steps
+
+__all__ = ["run", "pretrain_losses", "validate"]
+
+log = logging.getLogger(__name__)
+
+MASK_TOKEN_ID = 103  # bert-base-uncased [MASK]
+
+
+def pretrain_losses(planner: ETPPlanner, batch, *, mask_prob: float, generator: torch.Generator
+                    ) -> dict[str, torch.Tensor]:
+    """SAP and MLM losses and accuracies on a batch of step observations."""
+    logits = planner(batch)
+    sap, sap_acc = sap_loss(logits, batch[ACTION_MASK], batch[EXPERT_ACTION])
+    masked, labels = mask_tokens(batch[INPUT_IDS], batch[ATTENTION_MASK], mask_token_id=MASK_TOKEN_ID,
+                                 vocab_size=planner.cfg.vocab_size, mask_prob=mask_prob, generator=generator)
+    mlm_logits = planner.mlm_logits(masked, batch[ATTENTION_MASK], batch[TASK_ID], obs=batch,
+                                    positions=labels != -100)
+    mlm, mlm_acc = mlm_loss(mlm_logits, labels[labels != -100])
+    return {"sap": sap, "sap_acc": sap_acc, "mlm": mlm, "mlm_acc": mlm_acc}
+
+
+@torch.no_grad()
+def validate(planner: ETPPlanner, data: ExpertSteps, *, mask_prob: float, batch_size: int = 64) -> dict[str, float]:
+    """SAP accuracy over every step and MLM accuracy with a fixed masking seed (deterministic, eval mode)."""
+    was = planner.training
+    planner.eval()
+    g = torch.Generator().manual_seed(1234)
+    n, sap_hits, mlm_hits, mlm_n = len(data), 0.0, 0.0, 0
+    for i in range(0, n, batch_size):
+        b = data.steps[i:i + batch_size]
+        out = pretrain_losses(planner, b, mask_prob=mask_prob, generator=g)
+        sap_hits += float(out["sap_acc"]) * b.shape[0]
+        k = int((b[ATTENTION_MASK].sum(-1) > 2).sum())
+        mlm_hits += float(out["mlm_acc"]) * k
+        mlm_n += k
+    planner.train(was)
+    return {"sap_acc": sap_hits / max(n, 1), "mlm_acc": mlm_hits / max(mlm_n, 1)}
+
+
+def _steps(cfg: DictConfig, split: str, num_episodes: int, desc: str) -> ExpertSteps:
+    env = build_env(cfg, split=split, num_envs=16, schedule="sequential", seed=int(cfg.seed),
+                    max_episodes=num_episodes)
+    return collect_expert_steps(env, desc=desc), env
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    ctx = start_run(cfg)
+    p = cfg.pretrain
+    # --- offline data: expert trajectories rendered once
+    train, env = _steps(cfg, "train", p.num_collect_episodes, "expert steps (train)")
+    val, _ = _steps(cfg, p.val_split, p.val_samples, f"expert steps ({p.val_split})")
+    log.info("pretraining data: %d train steps / %d trajectories; %d %s steps", len(train), train.num_traj,
+             len(val), p.val_split)
+    # --- planner, optimiser
+    planner = build_planner(cfg, env)
+    ckpt = resume_or_init(ctx, cfg, planner)
+    o = p.optim
+    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+    scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=p.num_steps, decay=o.decay,
+                               min_lr_ratio=o.min_lr_ratio)
+    gen = torch.Generator().manual_seed(int(cfg.seed))
+    start, best = 0, float("-inf")
+    if ckpt is not None:
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scheduler.load_state_dict(ckpt["scheduler"])
+        set_rng_state(ckpt["rng"])
+        gen.set_state(ckpt["gen"])
+        start, best = ckpt["iteration"], ckpt["best_score"]
+    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+
+    def save(it_next: int, name: str) -> None:
+        save_checkpoint(ctx.run_dir / "checkpoints" / name, {
+            "stage": "pretrain", "iteration": it_next, "model": planner.state_dict(),
+            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": rng_state(),
+            "gen": gen.get_state(), "best_score": best})
+
+    bar = tqdm(range(start, p.num_steps), desc="pretrain", initial=start, total=p.num_steps, dynamic_ncols=True)
+    for it in bar:
+        t0 = time.perf_counter()
+        planner.train()
+        batch = train.sample_batch(p.batch_size, stop_prob=p.stop_prob, generator=gen)
+        out = pretrain_losses(planner, batch, mask_prob=p.mask_prob, generator=gen)
+        loss = p.sap_weight * out["sap"] + p.mlm_weight * out["mlm"]
+        optimizer.zero_grad()
+        loss.backward()
+        if o.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
+        optimizer.step()
+        scheduler.step()
+        row = {"iteration": it, "train/loss": float(loss), "train/sap_loss": float(out["sap"]),
+               "train/mlm_loss": float(out["mlm"]), "train/sap_acc": float(out["sap_acc"]),
+               "train/mlm_acc": float(out["mlm_acc"]), "train/lr": scheduler.get_last_lr()[0],
+               "time/iter_s": time.perf_counter() - t0}
+        last = it + 1 == p.num_steps
+        if (it + 1) % p.val_every == 0 or last:
+            v = validate(planner, val, mask_prob=p.mask_prob)
+            score = v["sap_acc"] + v["mlm_acc"]
+            row |= {"val/sap_acc": v["sap_acc"], "val/mlm_acc": v["mlm_acc"], "val/score": score}
+            if score > best:
+                best = score
+                save(it + 1, "best.pt")
+            save(it + 1, f"ckpt_{it + 1}.pt")
+            bar.set_postfix(sap=f"{v['sap_acc']:.2f}", mlm=f"{v['mlm_acc']:.2f}")
+        logger.log(row)
+    rows = read_jsonl(logger.jsonl)
+    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/mlm_acc"], ctx.run_dir / "curves.png",
+                title="Pretraining (SAP + MLM)")
+    summary = {"best_val_score": best, "run_dir": str(ctx.run_dir)}
+    (ctx.run_dir / "pretrain_summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

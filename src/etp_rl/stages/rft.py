@@ -1,0 +1,128 @@
+"""``stage=rft``: online GRPO reinforcement fine-tuning (spec etpr1_reference §8).
+
+One iteration: ``num_groups`` episodes from the RFT part of the training split (disjoint from SFT's 90 %),
+each played ``group_size`` times in one batch (TopoNavEnv group mode); group-normalised episode rewards become
+advantages; ``update_epochs`` passes of ``GRPOLoss`` (clipped ratio + KL to the frozen SFT reference); one
+optimiser step per pass. Reward is logged next to validation SR/SPL, so a rising reward can be checked against
+a better agent.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+from etp_rl.collectors import group_rollout
+from etp_rl.models import freeze, make_actor
+from etp_rl.objectives import GroupAdvantage, GRPOLoss
+from etp_rl.runtime import (
+    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
+)
+from etp_rl.stages.common import (
+    build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score, start_run,
+)
+
+__all__ = ["run"]
+
+log = logging.getLogger(__name__)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    ctx = start_run(cfg)
+    r = cfg.rft
+    G = r.group_size
+    if r.rollout_grad_reduce not in ("sum", "mean"):
+        raise ValueError(f"rft.rollout_grad_reduce must be 'sum' or 'mean', got {r.rollout_grad_reduce!r}")
+    if not cfg.get("init_from") and not ctx.resume:
+        log.warning("rft without init_from: the reference policy is the random initialisation")
+    # --- env (group mode), planner, reference, loss, optimiser
+    env = build_env(cfg, split="train", num_envs=G * r.num_groups, subset=r.train_subset, schedule="shuffle",
+                    group_size=G, seed=int(cfg.seed))
+    eval_env = build_env(cfg, split=r.eval_split, num_envs=min(16, G * r.num_groups), schedule="sequential",
+                         back_algo="control", seed=int(cfg.seed), max_episodes=r.eval_episodes)
+    planner = build_planner(cfg, env)
+    ckpt = resume_or_init(ctx, cfg, planner)
+    freeze(planner, trainable=list(r.trainable), dropout_in_frozen=r.dropout_in_frozen)
+    actor = make_actor(planner, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
+    loss_fn = GRPOLoss(actor, **OmegaConf.to_container(r.loss, resolve=True))  # reference = actor now (SFT)
+    if ckpt is not None:
+        loss_fn.load_state_dict(ckpt["loss"])  # restores the frozen reference too
+    advantage = GroupAdvantage(**OmegaConf.to_container(r.advantage, resolve=True), group_size=G)
+    o = r.optim
+    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+    scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
+                               min_lr_ratio=o.min_lr_ratio)
+    start, best = 0, float("-inf")
+    if ckpt is not None:
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scheduler.load_state_dict(ckpt["scheduler"])
+        load_env_state(env, ckpt["env_state"])
+        set_rng_state(ckpt["rng"])
+        start, best = ckpt["iteration"], ckpt["best_score"]
+    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+    trainable = [p for p in planner.parameters() if p.requires_grad]
+
+    def save(it_next: int, name: str) -> None:
+        save_checkpoint(ctx.run_dir / "checkpoints" / name, {
+            "stage": "rft", "iteration": it_next, "model": planner.state_dict(), "loss": loss_fn.state_dict(),
+            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": rng_state(),
+            "env_state": env_state(env), "best_score": best})
+
+    bar = tqdm(range(start, r.num_iters), desc="rft", initial=start, total=r.num_iters, dynamic_ncols=True)
+    for it in bar:
+        t0 = time.perf_counter()
+        # --- collect: G rollouts of each episode, in one batch [B = groups*G, T]
+        planner.train()
+        group_ids = torch.arange(it * r.num_groups, (it + 1) * r.num_groups)
+        batch = group_rollout(env, actor, group_ids, group_size=G, max_steps=env.max_steps + 1)
+        t_collect = time.perf_counter() - t0
+        # --- advantages: (R - mean_G) / (std_G + eps), broadcast to every step
+        batch = advantage(batch)
+        # --- update: mu passes; reference semantics: one loss per rollout index s, summed (or averaged) over s
+        stats = []
+        for _ in range(r.update_epochs):
+            optimizer.zero_grad()
+            total = 0.0
+            for s in range(G):
+                out = loss_fn(batch[s::G])
+                loss = sum(v for k, v in out.items() if k.startswith("loss_"))
+                (loss / (G if r.rollout_grad_reduce == "mean" else 1)).backward()
+                total += float(loss)
+                stats.append(out.detach())
+            grad_norm = (torch.nn.utils.clip_grad_norm_(trainable, o.max_grad_norm) if o.max_grad_norm
+                         else torch.tensor(float("nan")))
+            optimizer.step()
+        scheduler.step()
+        # --- log
+        valid = batch["collector", "mask"]
+        done = batch["next", "done"].squeeze(-1) & valid
+        ret = batch["episode_return"][:, 0, 0]
+        mean_stat = {k: float(torch.stack([s_[k] for s_ in stats]).float().mean()) for k in stats[0].keys()}
+        row = {"iteration": it, "train/reward": float(ret.mean()), "train/reward_std": float(ret.std()),
+               "train/success": float(batch["next", "metrics", "success"][done].mean()),
+               "train/spl": float(batch["next", "metrics", "spl"][done].mean()),
+               "train/frac_reward_zero_std": float(advantage.frac_reward_zero_std),
+               "train/grad_norm": float(grad_norm), "train/lr": scheduler.get_last_lr()[0],
+               "train/steps": int(valid.sum()), "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0,
+               **{f"train/{k}": v for k, v in mean_stat.items()}}
+        # --- evaluate + checkpoint
+        last = it + 1 == r.num_iters
+        if (it + 1) % r.eval_every == 0 or last:
+            summary, _ = evaluate(eval_env, actor, progress=False)
+            score = selection_score(summary, r.select_metric)
+            row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
+            if score > best:
+                best = score
+                save(it + 1, "best.pt")
+            save(it + 1, f"ckpt_{it + 1}.pt")
+            bar.set_postfix(R=f"{row['train/reward']:.2f}", sr=f"{summary['success']:.2f}", best=f"{best:.2f}")
+        logger.log(row)
+    rows = read_jsonl(logger.jsonl)
+    plot_curves(rows, ["train/reward", "train/success", "eval/success", "eval/spl", "train/clip_fraction",
+                       "train/kl_to_ref"], ctx.run_dir / "curves.png", title="GRPO RFT")
+    return {"best_score": best, "run_dir": str(ctx.run_dir)}

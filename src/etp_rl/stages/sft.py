@@ -1,0 +1,116 @@
+"""``stage=sft``: online DAgger supervised fine-tuning (spec etpr1_reference §7).
+
+One iteration = every env slot plays one fresh episode (the collector resets at each iteration), executing the
+expert's action with probability p = p0^(floor(it/interval)+1) (0 once <= floor) and the planner's sample
+otherwise; the loss is cross-entropy to ``expert_action`` at every visited step; one optimiser step.
+Every ``eval_every`` iterations the planner is evaluated greedily on the selection split and the best
+checkpoint (SR + SPL, or nDTW + SDTW) is kept as ``checkpoints/best.pt``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from torchrl.envs.utils import ExplorationType
+from tqdm.auto import tqdm
+
+from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
+from etp_rl.models import make_actor
+from etp_rl.objectives.dagger import DAggerLoss
+from etp_rl.runtime import (
+    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
+)
+from etp_rl.stages.common import (
+    build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score, start_run,
+)
+
+__all__ = ["run"]
+
+log = logging.getLogger(__name__)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    ctx = start_run(cfg)
+    s = cfg.sft
+    # --- env, planner, loss, optimiser
+    env = build_env(cfg, split="train", num_envs=s.num_envs, subset=s.train_subset, schedule="shuffle",
+                    seed=int(cfg.seed))
+    eval_env = build_env(cfg, split=s.eval_split, num_envs=s.num_envs, schedule="sequential", back_algo="control",
+                         seed=int(cfg.seed), max_episodes=s.eval_episodes)
+    planner = build_planner(cfg, env)
+    ckpt = resume_or_init(ctx, cfg, planner)
+    actor = make_actor(planner)
+    loss_fn = DAggerLoss(actor)
+    o = s.optim
+    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+    scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=s.num_iters, decay=o.decay,
+                               min_lr_ratio=o.min_lr_ratio)
+    student = s.student_action
+    if student not in ("sample", "argmax"):
+        raise ValueError(f"sft.student_action must be 'sample' or 'argmax', got {student!r}")
+    frames = s.num_envs * env.max_steps
+    collector, mixer = make_dagger_collector(
+        env, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
+        exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC)
+    start, best = 0, float("-inf")
+    if ckpt is not None:  # exact resume: weights, optimiser, schedule, RNG and env stream
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scheduler.load_state_dict(ckpt["scheduler"])
+        load_env_state(env, ckpt["env_state"])
+        set_rng_state(ckpt["rng"])
+        start, best = ckpt["iteration"], ckpt["best_score"]
+    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+
+    def save(it_next: int, path_name: str) -> None:
+        save_checkpoint(ctx.run_dir / "checkpoints" / path_name, {
+            "stage": "sft", "iteration": it_next, "model": planner.state_dict(), "optimizer": optimizer.state_dict(),
+            "scheduler": scheduler.state_dict(), "rng": rng_state(), "env_state": env_state(env),
+            "best_score": best, "model_cfg": dict(planner.cfg.__dict__)})
+
+    bar = tqdm(range(start, s.num_iters), desc="sft", initial=start, total=s.num_iters, dynamic_ncols=True)
+    it_data = iter(collector)
+    for it in bar:
+        t0 = time.perf_counter()
+        # --- collect: one episode per slot, expert with probability beta
+        beta = teacher_ratio(it, initial=s.teacher_initial, decay_interval=s.teacher_decay_interval,
+                             floor=s.teacher_floor)
+        mixer.set_beta(beta)
+        planner.train()
+        batch = next(it_data)  # [B, T] self-contained steps, each with its expert label
+        t_collect = time.perf_counter() - t0
+        # --- update
+        out = loss_fn(batch.reshape(-1))
+        optimizer.zero_grad()
+        out["loss_bc"].backward()
+        if o.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
+        optimizer.step()
+        scheduler.step()
+        done = batch["next", "done"].squeeze(-1)
+        row = {"iteration": it, "train/loss_bc": out["loss_bc"].item(), "train/expert_agreement": out["accuracy"].item(),
+               "train/teacher_ratio": beta, "train/lr": scheduler.get_last_lr()[0],
+               "train/episodes": int(done.sum()),
+               "train/success": float(batch["next", "metrics", "success"][done].mean()) if done.any() else None,
+               "train/reward": float(batch["next", "reward"].squeeze(-1)[done].mean()) if done.any() else None,
+               "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0}
+        # --- evaluate + checkpoint
+        last = it + 1 == s.num_iters
+        if (it + 1) % s.eval_every == 0 or last:
+            summary, _ = evaluate(eval_env, actor, progress=False)
+            score = selection_score(summary, s.select_metric)
+            row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
+            if score > best:
+                best = score
+                save(it + 1, "best.pt")
+            save(it + 1, f"ckpt_{it + 1}.pt")
+            bar.set_postfix(sr=f"{summary['success']:.2f}", spl=f"{summary['spl']:.2f}", best=f"{best:.2f}")
+        logger.log(row)
+    collector.shutdown()
+    rows = read_jsonl(logger.jsonl)
+    plot_curves(rows, ["train/loss_bc", "train/expert_agreement", "train/teacher_ratio", "train/success",
+                       "eval/success", "eval/spl"], ctx.run_dir / "curves.png", title="DAgger SFT")
+    return {"best_score": best, "run_dir": str(ctx.run_dir)}
