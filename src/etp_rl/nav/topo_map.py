@@ -209,42 +209,48 @@ class TopoMap:
         self.g_cnt[idx, ghost] = 0
 
     # -------------------------------------------------------------------------------------------- distances
-    def distances(self) -> dict[str, torch.Tensor]:
-        """Graph distances of all B maps.
+    def distances(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Graph distances of the maps ``rows`` [K] (all B if None).
 
         Returns:
-            ``sp`` [B,Nv,Nv] visited shortest paths, ``hops`` [B,Nv,Nv] edges on them, ``front_d`` [B,Ng,Nv]
-            Euclidean ghost→front (inf if not a front), ``vg`` [B,Nv,Ng] node→ghost, ``vg_front`` [B,Nv,Ng]
-            the best front, ``gg`` [B,Ng,Ng] ghost→ghost.
+            ``sp`` [K,Nv,Nv] visited shortest paths, ``hops`` [K,Nv,Nv] edges on them, ``front_d`` [K,Ng,Nv]
+            Euclidean ghost→front (inf if not a front), ``vg`` [K,Nv,Ng] node→ghost, ``vg_front`` [K,Nv,Ng]
+            the best front, ``gg`` [K,Ng,Ng] ghost→ghost.
         """
-        sp, hops = floyd_warshall(self.adj)
-        gpos = self.ghost_pos
-        fd = torch.cdist(gpos, self.vis_pos)  # [B,Ng,Nv]
-        fd = torch.where(self.g_front & self.g_alive[..., None], fd, INF)
+        r = slice(None) if rows is None else rows
+        sp, hops = floyd_warshall(self.adj[r])
+        alive = self.g_alive[r]
+        gpos = self.ghost_pos[r]
+        fd = torch.cdist(gpos, self.vis_pos[r])  # [K,Ng,Nv]
+        fd = torch.where(self.g_front[r] & alive[..., None], fd, INF)
         # node -> ghost through its best front: min_f sp[v,f] + |f - g|
-        tot = sp[:, :, :, None] + fd.transpose(1, 2)[:, None, :, :]  # [B,Nv(v),Nv(f),Ng]
+        tot = sp[:, :, :, None] + fd.transpose(1, 2)[:, None, :, :]  # [K,Nv(v),Nv(f),Ng]
         vg, vg_front = tot.min(2)
         # ghost -> ghost: min_f1 |g1 - f1| + d(f1, g2)
-        gg = (fd[:, :, :, None] + vg[:, None, :, :]).min(2).values  # [B,Ng,Ng]
+        gg = (fd[:, :, :, None] + vg[:, None, :, :]).amin(2)  # [K,Ng,Ng]
         eye = torch.eye(self.Ng, dtype=torch.bool)
-        gg = gg.masked_fill(eye & self.g_alive[:, :, None], 0.0)
+        gg = gg.masked_fill(eye & alive[:, :, None], 0.0)
         return {"sp": sp, "hops": hops, "front_d": fd, "vg": vg, "vg_front": vg_front, "gg": gg}
 
     # -------------------------------------------------------------------------------------------- features
-    def features(self, cur: torch.Tensor, heading: torch.Tensor, dist: dict[str, torch.Tensor] | None = None
-                 ) -> dict[str, torch.Tensor]:
-        """Planner inputs for all B maps, relative to current node ``cur`` [B] and agent ``heading`` [B] (yaw).
+    def features(self, cur: torch.Tensor, heading: torch.Tensor, dist: dict[str, torch.Tensor] | None = None,
+                 rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Planner inputs of maps ``rows`` [K] (all B if None), relative to their current node ``cur`` [K] and
+        agent ``heading`` [K] (yaw); ``dist`` = ``self.distances(rows)`` if already computed.
 
-        Returns ``pos_fts`` [B,N,7], ``pair_dist`` [B,N,N], ``step_ids`` [B,N], ``node_mask`` [B,N],
-        ``ghost_mask`` [B,Ng], with N = 1 + Nv + Ng (STOP, visited slots, ghost slots).
+        Returns ``pos_fts`` [K,N,7], ``pair_dist`` [K,N,N], ``step_ids`` [K,N], ``node_mask`` [K,N],
+        ``ghost_mask`` [K,Ng], with N = 1 + Nv + Ng (STOP, visited slots, ghost slots).
         """
-        d = self.distances() if dist is None else dist
-        B, Nv, Ng = self.B, self.Nv, self.Ng
+        r = slice(None) if rows is None else rows
+        d = self.distances(rows) if dist is None else dist
+        Nv, Ng = self.Nv, self.Ng
+        vis_pos, vis_n = self.vis_pos[r], self.vis_n[r]
+        B = vis_pos.shape[0]
         bi = torch.arange(B)
-        vis_real = torch.arange(Nv)[None] < self.vis_n[:, None]
-        g_real = self.g_alive
-        pos = torch.cat([self.vis_pos, self.ghost_pos], 1)  # [B,Nv+Ng,3]
-        cpos = self.vis_pos[bi, cur]  # [B,3]
+        vis_real = torch.arange(Nv)[None] < vis_n[:, None]
+        g_real = self.g_alive[r]
+        pos = torch.cat([vis_pos, self.ghost_pos[r]], 1)  # [K,Nv+Ng,3]
+        cpos = vis_pos[bi, cur]  # [K,3]
         delta = pos - cpos[:, None]
         dxz = delta[..., [0, 2]].norm(dim=-1)
         dn = delta.norm(dim=-1)
@@ -273,7 +279,7 @@ class TopoMap:
         pd = pd * real[:, :, None] * real[:, None, :]
         pair = torch.zeros(B, 1 + Nv + Ng, 1 + Nv + Ng)
         pair[:, 1:, 1:] = pd
-        step_ids = torch.cat([torch.zeros(B, 1, dtype=torch.long), self.vis_step * vis_real,
+        step_ids = torch.cat([torch.zeros(B, 1, dtype=torch.long), self.vis_step[r] * vis_real,
                               torch.zeros(B, Ng, dtype=torch.long)], 1)
         node_mask = torch.cat([torch.ones(B, 1, dtype=torch.bool), real], 1)
         return {"pos_fts": pos_fts, "pair_dist": pair, "step_ids": step_ids, "node_mask": node_mask,
