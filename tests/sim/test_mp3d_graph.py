@@ -111,6 +111,26 @@ def test_turns_and_forward_keep_heading(sim):
         assert sim.nodes[0] == a
 
 
+def test_exact_lookup_and_nearest_rule_agree_with_the_data_layer(sim):
+    from etp_rl.data.r2r_graph import _nearest
+
+    pk = sim.packed
+    s = torch.tensor([0, 1, 2])
+    nodes = torch.tensor([[0, 5, 9], [1, 2, 3], [4, 6, 8]])
+    pts = pk.floor[pk.rows(s[:, None], nodes)]
+    hit = pk.exact_nodes(s, pts)
+    same = pk.floor[pk.rows(s[:, None], hit)]
+    assert torch.equal(same, pts)  # a viewpoint (or one at the very same spot)
+    assert (pk.exact_nodes(s, pts + 0.3) == -1).all()
+    gen = torch.Generator().manual_seed(0)
+    q = pts + torch.randn(pts.shape, generator=gen) * torch.tensor([1.0, 0.2, 1.0])
+    n, err, dy = pk.nearest_nodes(s, q, 1.0)
+    for k in range(3):
+        n2, e2, _ = _nearest(load_scan_graph(VAL[k]), q[k].double().numpy(), 1.0)
+        assert n[k].tolist() == n2.tolist()
+        np.testing.assert_allclose(err[k].numpy(), e2, atol=1e-4)
+
+
 def test_heading_to_yaw_convention():
     # R2R heading 0 faces +y (MP3D) = -z (Habitat) = yaw 0; heading pi/2 (turned right) faces +x = yaw 3pi/2
     assert float(heading_to_yaw(0.0)) == pytest.approx(0.0)
