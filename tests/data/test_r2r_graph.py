@@ -127,7 +127,8 @@ def test_bad_input_names_what_and_where(tmp_path, val_unseen):
 
 def test_ce_far_point_is_reported(tmp_path):
     src = ROOT / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen/val_unseen.json.gz"
-    data = json.load(gzip.open(src, "rt"))
+    with gzip.open(src, "rt") as fh:
+        data = json.load(fh)
     data["episodes"] = data["episodes"][:5]
     data["episodes"][3]["reference_path"][1][0] += 9.0
     d = tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen"

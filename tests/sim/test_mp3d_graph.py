@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -54,7 +55,7 @@ def test_geodesic_is_dijkstra_and_symmetric():
     i, j = np.nonzero(g.adj)
     assert np.all(g.dist[i, j] <= g.edge_len[i, j] + 1e-9)  # an edge is never shorter than the shortest path
     path = g.path(0, int(np.argmax(np.where(np.isfinite(g.dist[0]), g.dist[0], -1))))
-    assert sum(g.edge_len[a, b] for a, b in zip(path[:-1], path[1:])) == pytest.approx(g.dist[0, path[-1]])
+    assert sum(g.edge_len[a, b] for a, b in itertools.pairwise(path)) == pytest.approx(g.dist[0, path[-1]])
 
 
 def test_r2r_distance_equals_graph_path_length():
@@ -63,7 +64,7 @@ def test_r2r_distance_equals_graph_path_length():
     for p in paths:
         g = load_scan_graph(p["scan"])
         n = [g.node(v) for v in p["path"]]
-        length = sum(g.edge_len[a, b] for a, b in zip(n[:-1], n[1:]))
+        length = sum(g.edge_len[a, b] for a, b in itertools.pairwise(n))
         assert length == pytest.approx(p["distance"], abs=0.01)
 
 
@@ -124,7 +125,7 @@ def test_exact_lookup_and_nearest_rule_agree_with_the_data_layer(sim):
     assert (pk.exact_nodes(s, pts + 0.3) == -1).all()
     gen = torch.Generator().manual_seed(0)
     q = pts + torch.randn(pts.shape, generator=gen) * torch.tensor([1.0, 0.2, 1.0])
-    n, err, dy = pk.nearest_nodes(s, q, 1.0)
+    n, err, _ = pk.nearest_nodes(s, q, 1.0)
     for k in range(3):
         n2, e2, _ = _nearest(load_scan_graph(VAL[k]), q[k].double().numpy(), 1.0)
         assert n[k].tolist() == n2.tolist()

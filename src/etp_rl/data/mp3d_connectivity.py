@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import logging
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from scipy.sparse.csgraph import shortest_path
 
 from etp_rl.paths import data_root
 
-__all__ = ["ScanGraph", "load_scan_graph", "connectivity_dir", "list_scans", "scene_split", "MissingDataError"]
+__all__ = ["MissingDataError", "ScanGraph", "connectivity_dir", "list_scans", "load_scan_graph", "scene_split"]
 
 logger = logging.getLogger(__name__)
 
@@ -160,7 +160,7 @@ def _parse(scan: str, entries: list[dict], src: Path) -> ScanGraph:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_cached(scan: str, root: str) -> ScanGraph:
     f = connectivity_dir(root) / f"{scan}_connectivity.json"
     if not f.is_file():

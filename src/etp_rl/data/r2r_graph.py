@@ -34,8 +34,16 @@ from etp_rl.data.mp3d_connectivity import MissingDataError, ScanGraph, load_scan
 from etp_rl.paths import data_root
 
 __all__ = [
-    "GraphEpisode", "MappingReport", "GRAPH_SPLITS", "bert_tokenizer", "tokenize", "r2r_graph_episodes",
-    "r2r_ce_graph_episodes", "r2r_path", "r2r_ce_path", "yaw_from_quaternion",
+    "GRAPH_SPLITS",
+    "GraphEpisode",
+    "MappingReport",
+    "bert_tokenizer",
+    "r2r_ce_graph_episodes",
+    "r2r_ce_path",
+    "r2r_graph_episodes",
+    "r2r_path",
+    "tokenize",
+    "yaw_from_quaternion",
 ]
 
 logger = logging.getLogger(__name__)

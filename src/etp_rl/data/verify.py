@@ -21,7 +21,7 @@ from pathlib import Path
 
 from etp_rl.paths import DATA_ROOT_ENV, data_root
 
-__all__ = ["Manifest", "VerifyReport", "load_manifest", "verify", "format_report", "main"]
+__all__ = ["Manifest", "VerifyReport", "format_report", "load_manifest", "main", "verify"]
 
 logger = logging.getLogger(__name__)
 
@@ -116,8 +116,8 @@ def verify(
 def format_report(rep: VerifyReport) -> str:
     """Human-readable report: counts, then missing / altered files grouped with where to get each group."""
     lines = [f"data root: {rep.root}" + ("" if rep.root.is_dir() else "  (does not exist)"),
-             f"manifest '{rep.manifest.name}': {len(rep.ok)} ok, {len(rep.missing)} missing, "
-             f"{len(rep.altered)} altered"]
+             (f"manifest '{rep.manifest.name}': {len(rep.ok)} ok, {len(rep.missing)} missing, "
+              f"{len(rep.altered)} altered")]
     bad: dict[str, list[str]] = {}
     for p in rep.missing:
         bad.setdefault(rep.group_of(p), []).append(f"  MISSING  {p}")

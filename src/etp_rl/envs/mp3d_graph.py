@@ -12,6 +12,7 @@ reference = the R2R-CE ``*_gt.json.gz`` locations where given (val splits), else
 
 from __future__ import annotations
 
+import itertools
 import logging
 from pathlib import Path
 from typing import Literal
@@ -21,7 +22,13 @@ import torch
 
 from etp_rl.data.episode import Goal, GTTrajectory, Instruction, VLNEpisode
 from etp_rl.data.mp3d_connectivity import ScanGraph, load_scan_graph, scene_split
-from etp_rl.data.r2r_graph import GraphEpisode, MappingReport, r2r_ce_graph_episodes, r2r_ce_path, r2r_graph_episodes
+from etp_rl.data.r2r_graph import (
+    GraphEpisode,
+    MappingReport,
+    r2r_ce_graph_episodes,
+    r2r_ce_path,
+    r2r_graph_episodes,
+)
 from etp_rl.envs.contract import ObsDims
 from etp_rl.envs.episodes import EpisodeSet, default_tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
@@ -30,7 +37,7 @@ from etp_rl.nav.graph_oracle import GraphOracleWaypoints
 from etp_rl.perception.graph_features import GraphViewFeaturizer
 from etp_rl.sim.mp3d import MP3DGraphSim
 
-__all__ = ["graph_episode_set", "load_graph_split", "make_r2r_graph_env", "make_r2r_graph_env_from_config", "densify"]
+__all__ = ["densify", "graph_episode_set", "load_graph_split", "make_r2r_graph_env", "make_r2r_graph_env_from_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -38,7 +45,7 @@ logger = logging.getLogger(__name__)
 def densify(points: np.ndarray, step_m: float = 0.25) -> np.ndarray:
     """Points [P,3] resampled along the polyline every ``step_m`` (vertices kept) -> [Q,3]."""
     out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:]):
+    for a, b in itertools.pairwise(points):
         n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
         t = np.arange(1, n + 1, dtype=np.float64)[:, None] / n
         out.append(a + t * (b - a))
@@ -155,7 +162,7 @@ def make_r2r_graph_env(
 def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None
                                    ) -> TopoNavEnv:
     """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here)."""
-    from etp_rl.nav.expert import Expert  # noqa: PLC0415
+    from etp_rl.nav.expert import Expert
 
     g, r = cfg.graph, cfg.reward
     dims = ObsDims(max_text_len=cfg.max_text_len, max_visited=cfg.max_visited, max_ghosts=cfg.max_ghosts,

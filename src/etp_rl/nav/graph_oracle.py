@@ -18,7 +18,7 @@ from etp_rl.perception.base import PanoramaViews
 from etp_rl.sim.base import Simulator
 from etp_rl.sim.mp3d.graph_sim import MP3DGraphSim, yaw_to_target
 
-__all__ = ["GraphOracleWaypoints", "GraphCandidates"]
+__all__ = ["GraphCandidates", "GraphOracleWaypoints"]
 
 SECTOR = 2 * math.pi / 12
 
@@ -87,12 +87,12 @@ class GraphOracleWaypoints:
         order = torch.where(mask, dist, float("inf")).argsort(dim=1, stable=True)
         c = self.max_candidates or int(pk.nbr.shape[1])
         order = order[:, :c]
-        take = lambda t: t.gather(1, order)  # noqa: E731
+        take = lambda t: t.gather(1, order)
         mask, dist, nb = take(mask), take(dist), take(nb)
         pos = pos.gather(1, order[..., None].expand(-1, -1, 3))
         angle = torch.remainder(yaw_to_target(pos - here[:, None]) - yaw[:, None], 2 * math.pi)  # CCW relative
         view = torch.remainder(torch.round(angle / SECTOR).long(), 12)
-        z = lambda t: torch.where(mask, t, torch.zeros_like(t))  # noqa: E731
+        z = lambda t: torch.where(mask, t, torch.zeros_like(t))
         return GraphCandidates(
             angle_cc=z(angle), distance=z(dist), view=z(view), mask=mask,
             positions=torch.where(mask[..., None], pos, here[:, None].expand_as(pos)), nodes=torch.where(mask, nb, -1),

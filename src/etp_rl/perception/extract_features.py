@@ -23,7 +23,7 @@ from PIL import Image
 
 from etp_rl.perception.rgb_encoders import EfficientNetLite0Encoder
 
-__all__ = ["find_viewpoints", "load_views", "extract", "main"]
+__all__ = ["extract", "find_viewpoints", "load_views", "main"]
 
 logger = logging.getLogger(__name__)
 

@@ -27,8 +27,14 @@ from etp_rl.perception.base import PanoramaViews
 from etp_rl.sim.base import Simulator
 from etp_rl.sim.mp3d.graph_sim import MP3DGraphSim, yaw_to_target
 
-__all__ = ["BlindGraphFeaturizer", "HDF5ViewFeatures", "GraphViewFeaturizer", "FeatureFileError", "BLIND_DIM",
-           "BLIND_FEATURE_NAMES"]
+__all__ = [
+    "BLIND_DIM",
+    "BLIND_FEATURE_NAMES",
+    "BlindGraphFeaturizer",
+    "FeatureFileError",
+    "GraphViewFeaturizer",
+    "HDF5ViewFeatures",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -88,7 +94,7 @@ class BlindGraphFeaturizer:
         cnt = ohf.sum(1)  # [K,12]
         has = (cnt > 0).float()
         near_d, near_i = torch.where(oh, dxz[..., None], inf).min(1)  # [K,12]
-        g = lambda t: t.gather(1, near_i) * has  # noqa: E731  [K,M] -> [K,12] at the nearest neighbour
+        g = lambda t: t.gather(1, near_i) * has
         near_dy = g(dy)
         elev = torch.atan2(near_dy, near_d.clamp(min=1e-6).nan_to_num(posinf=1.0))
         mean_dy = (ohf * dy[..., None]).sum(1) / cnt.clamp(min=1)
@@ -141,7 +147,7 @@ class HDF5ViewFeatures:
             raise FeatureFileError(f"view-feature file {self.path} does not exist")
         try:
             self._f = h5py.File(self.path, "r")
-            shapes = {k: self._f[k].shape for k in self._f.keys()}
+            shapes = {k: self._f[k].shape for k in self._f}
         except (OSError, KeyError, RuntimeError) as err:
             raise FeatureFileError(f"{self.path}: not a readable HDF5 file ({err}); it may be corrupt or truncated "
                                    "— re-create it with `python -m etp_rl.perception.extract_features`") from err

@@ -14,6 +14,15 @@ from etp_rl.sim.mp3d.graph_sim import MP3DGraphSim, heading_to_yaw, yaw_to_targe
 from etp_rl.sim.mp3d.packed import PackedGraphs, scan_from_scene_id
 
 __all__ = [
-    "MP3DGraphSim", "ScanGraph", "PackedGraphs", "MissingDataError", "load_scan_graph", "list_scans",
-    "scene_split", "connectivity_dir", "scan_from_scene_id", "heading_to_yaw", "yaw_to_target",
+    "MP3DGraphSim",
+    "MissingDataError",
+    "PackedGraphs",
+    "ScanGraph",
+    "connectivity_dir",
+    "heading_to_yaw",
+    "list_scans",
+    "load_scan_graph",
+    "scan_from_scene_id",
+    "scene_split",
+    "yaw_to_target",
 ]

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import torch
 
-from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, Simulator, SimSettings
 from etp_rl.data.mp3d_connectivity import ScanGraph, list_scans
+from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
 from etp_rl.sim.mp3d.packed import PackedGraphs
 
 __all__ = ["MP3DGraphSim", "heading_to_yaw", "yaw_to_target"]
@@ -57,7 +57,7 @@ class MP3DGraphSim(Simulator):
     Keyword Args:
         scans: scan ids to load (default: all 90 of ``scans.txt``); an agent can only be placed in these.
         root: data root (default ``etp_rl.paths.data_root()``).
-        settings: ``SimSettings`` (``turn_angle_deg`` is used; the rest is ignored on a graph).
+        settings: ``SimSettings`` (default R2R-CE; only ``turn_angle_deg`` matters on a graph).
         forward_cone_deg: half-angle of the cone in which MOVE_FORWARD looks for a neighbour.
         snap_tolerance_m: max horizontal distance from a given position to its viewpoint in ``reset``/``teleport``.
         floor_tol_m: vertical tolerance for "on the same floor" when snapping.
@@ -73,13 +73,13 @@ class MP3DGraphSim(Simulator):
         *,
         scans: list[str] | None = None,
         root: str | Path | None = None,
-        settings: SimSettings = SimSettings(),
+        settings: SimSettings | None = None,
         forward_cone_deg: float = 15.0,
         snap_tolerance_m: float = 2.0,
         floor_tol_m: float = 1.0,
     ) -> None:
         self.batch_size = int(batch_size)
-        self.settings = settings
+        self.settings = settings if settings is not None else SimSettings()
         self.forward_cone = math.radians(forward_cone_deg)
         self.snap_tolerance_m = float(snap_tolerance_m)
         self.floor_tol_m = float(floor_tol_m)
