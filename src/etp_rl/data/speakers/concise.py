@@ -82,14 +82,14 @@ class ConciseSpeaker:
             sentences.append(_join(lead, body))
         used: set[str] = set()
         middle = segs[1:]
-        # keep at most three rooms after the start; the last one (goal room) is always kept
-        if len(middle) > 3:
-            keep = sorted(rng.choice(len(middle) - 1, size=2, replace=False).tolist()) + [len(middle) - 1]
+        # keep at most two rooms after the start; the last one (goal room) is always kept
+        if len(middle) > 2:
+            keep = [int(rng.integers(len(middle) - 1)), len(middle) - 1]
             middle = [middle[i] for i in keep]
         for i, seg in enumerate(middle):
             last = i == len(middle) - 1
             clause = _enter(seg, pick)
-            if not last or rng.random() < 0.5:
+            if (not last and rng.random() < 0.5) or (last and rng.random() < 0.2):
                 lm = _landmark(seg, pick, used, exclude=desc.stop_landmark)
                 if lm:
                     clause += f" {pick(['past', 'past', 'passing'])} the {lm}"
@@ -159,7 +159,7 @@ def _stop(desc: PathDescription, pick, rng) -> str:
     if lm is None:
         return pick([f"{verb} in the {room}", f"{verb} inside the {room}", f"{verb} once you enter the {room}"])
     where = pick(["next to", "next to", "by", "in front of", "near"])
-    tail = f" in the {room}" if rng.random() < 0.5 else ""
+    tail = f" in the {room}" if rng.random() < 0.35 else ""
     return f"{verb} {where} the {_obj(lm, pick)}{tail}"
 
 

@@ -1,9 +1,10 @@
 """VLN-CE low-level motion, batched: FORWARD 0.25 m, TURN_LEFT/RIGHT by the turn angle, STOP.
 
 The forward move is checked against obstacle footprints inflated by the agent radius (exact clearance,
-``occupancy.clearance_torch``) at sub-steps of <= 5 cm. Without sliding the agent advances to the last free
-sub-step on the straight line (stops at the wall). With sliding, a blocked move is replaced by the better of
-its two axis projections (walls are axis-aligned, so this is sliding along the wall), else the partial move.
+``occupancy.clearance_torch``) at sub-steps of <= 1 cm. Without sliding the agent advances to the last free
+sub-step on the straight line (stops at the wall). With sliding it advances to the contact point, then moves
+the rest of the step along the surface: projected on a free axis (walls and furniture are axis-aligned boxes)
+or on the tangent at the contact (the rounded corners of the inflated boxes), whichever gets further.
 A step counts as collided when (squared distance moved) + 1e-5 < (squared distance requested), as in
 habitat-sim.
 """
@@ -19,7 +20,7 @@ from etp_rl.sim.house.occupancy import clearance_torch
 
 __all__ = ["step_motion", "forward_vectors"]
 
-_SUB_M = 0.05
+_SUB_M = 0.01
 
 
 def forward_vectors(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -35,6 +36,18 @@ def _free_fraction(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
     ok = clearance_torch(rects, valid, px, pz) >= radius - 1e-6
     prefix = torch.cumprod(ok.to(torch.int32), dim=1)
     return prefix.sum(1).float() / n
+
+
+def _contact_normal(rects, valid, x, z) -> tuple[torch.Tensor, torch.Tensor]:
+    """Unit normal [K] from the nearest obstacle footprint towards the points ``x, z`` [K]."""
+    qx = torch.maximum(torch.minimum(x[:, None], rects[..., 2]), rects[..., 0])
+    qz = torch.maximum(torch.minimum(z[:, None], rects[..., 3]), rects[..., 1])
+    d2 = ((x[:, None] - qx) ** 2 + (z[:, None] - qz) ** 2).masked_fill(~valid, float("inf"))
+    j = d2.argmin(dim=1, keepdim=True)
+    ex = x - qx.gather(1, j)[:, 0]
+    ez = z - qz.gather(1, j)[:, 0]
+    norm = torch.hypot(ex, ez).clamp(min=1e-9)
+    return ex / norm, ez / norm
 
 
 def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor,
@@ -63,16 +76,23 @@ def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw
         if allow_sliding:
             blocked = t < 1.0
             if bool(blocked.any()):
+                # slide: from the contact point, the rest of the move projected on the free axis
+                rx, rz = mx * (1 - t), mz * (1 - t)
                 zero = torch.zeros_like(mx)
-                tx = _free_fraction(r, v, x0, z0, mx, zero, radius, n)
-                tz = _free_fraction(r, v, x0, z0, zero, mz, radius, n)
-                dx2 = (mx * tx) ** 2
-                dz2 = (mz * tz) ** 2
-                d2 = (mx * t) ** 2 + (mz * t) ** 2
-                use_x = blocked & (dx2 >= dz2) & (dx2 > d2)
-                use_z = blocked & (dz2 > dx2) & (dz2 > d2)
-                nx = torch.where(use_x, x0 + mx * tx, torch.where(use_z, x0, nx))
-                nz = torch.where(use_x, z0, torch.where(use_z, z0 + mz * tz, nz))
+                tx = _free_fraction(r, v, nx, nz, rx, zero, radius, n)
+                tz = _free_fraction(r, v, nx, nz, zero, rz, radius, n)
+                # ... or on the tangent of the contact (rounded corners of the inflated boxes)
+                cnx, cnz = _contact_normal(r, v, nx, nz)
+                dot = (rx * cnx + rz * cnz).clamp(max=0.0)
+                sx, sz = rx - dot * cnx, rz - dot * cnz
+                ts = _free_fraction(r, v, nx, nz, sx, sz, radius, n)
+                dxa, dza = (rx * tx).abs(), (rz * tz).abs()
+                dta = torch.hypot(sx, sz) * ts
+                use_t = blocked & (dta > torch.maximum(dxa, dza) + 1e-6)
+                use_x = blocked & ~use_t & (dxa >= dza)
+                use_z = blocked & ~use_t & ~use_x
+                nx, nz = (torch.where(use_t, nx + sx * ts, torch.where(use_x, nx + rx * tx, nx)),
+                          torch.where(use_t, nz + sz * ts, torch.where(use_z, nz + rz * tz, nz)))
         moved2 = (nx - x0) ** 2 + (nz - z0) ** 2
         collided[fwd] = moved2 + 1e-5 < forward_step_m ** 2
         pos[fwd, 0], pos[fwd, 2] = nx, nz
