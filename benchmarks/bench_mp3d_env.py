@@ -8,7 +8,8 @@
 env's time breakdown, next to the graph backend alone (featuriser + oracle waypoints + edge moves + expert
 geodesics, the part ``MP3DGraphSim`` owns). ``baselines``: every episode of the split once (sequential) with the
 expert, STOP at once, a uniformly random legal action, and "the most forward candidate" (largest cos of the
-relative heading among legal ghosts; STOP only when forced). ``data``: R2R-CE -> viewpoint mapping statistics,
+relative heading among legal ghosts): ``forward`` until STOP is forced (step limit / no ghost), ``forward_k4``
+for 4 moves and then STOP. ``data``: R2R-CE -> viewpoint mapping statistics,
 nDTW of the GT locations against themselves, nDTW of the graph reference path against the GT locations, and
 the graph geodesic minus ``info.geodesic_distance``.
 """
@@ -32,7 +33,7 @@ def _load() -> str:
     return "loadavg(1,5,15 min)=" + ",".join(f"{x:.1f}" for x in os.getloadavg()) + f" on {os.cpu_count()} cores"
 
 
-def policy_action(name: str, td, gen: torch.Generator) -> torch.Tensor:
+def policy_action(name: str, td, gen: torch.Generator, env=None) -> torch.Tensor:
     mask = td[ACTION_MASK]
     if name == "expert":
         return td[EXPERT_ACTION]
@@ -40,11 +41,14 @@ def policy_action(name: str, td, gen: torch.Generator) -> torch.Tensor:
         return torch.zeros(mask.shape[0], dtype=torch.long)
     if name == "random":
         return torch.multinomial(mask.float(), 1, generator=gen).squeeze(1)
-    if name == "forward":
+    if name in ("forward", "forward_k4"):
         ghosts = mask.clone()
         ghosts[:, 0] = False
         score = torch.where(ghosts, td[POS_FTS][..., 1], -float("inf"))  # cos(relative heading)
-        return torch.where(ghosts.any(1), score.argmax(1), 0)
+        stop = ~ghosts.any(1)
+        if name == "forward_k4":  # 4 moves, then STOP (R2R paths have 4-7 viewpoints: 3-6 moves)
+            stop |= env.num_decisions >= 4
+        return torch.where(stop, 0, score.argmax(1))
     raise ValueError(name)
 
 
@@ -55,7 +59,7 @@ def run_policy(env, name: str, n_episodes: int, seed: int = 0) -> dict[str, floa
     rows: list[dict[str, float]] = []
     seen: set[int] = set()
     while len(rows) < n_episodes:
-        td["action"] = policy_action(name, td, gen)
+        td["action"] = policy_action(name, td, gen, env)
         out, td = env.step_and_maybe_reset(td)
         nxt = out["next"]
         done = nxt["done"].squeeze(-1) & (nxt[EPISODE_ID] >= 0)
@@ -111,7 +115,7 @@ def bench_baselines(a) -> None:
     torch.set_num_threads(a.threads)
     es, rep = load_graph_split(a.split, limit=a.limit)
     out = {"split": a.split, "episodes": len(es), "skipped": rep.n_skipped, "load": _load()}
-    for name in ("expert", "stop", "random", "forward"):
+    for name in a.policies.split(","):
         env = make_r2r_graph_env(a.split, a.batch, episodes=es, schedule="sequential", seed=0)
         t0 = time.perf_counter()
         m = run_policy(env, name, len(es))
@@ -167,6 +171,7 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=32)
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--limit", type=int, default=None)
+    p.add_argument("--policies", default="expert,stop,random,forward,forward_k4")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 is faster on a shared 2-core box)")
     a = p.parse_args()
     {"speed": bench_speed, "baselines": bench_baselines, "data": bench_data}[a.what](a)
