@@ -133,6 +133,7 @@ def evaluate(
     """
     if env.scheduler.mode != "sequential":
         raise ValueError("evaluate() needs an env with schedule='sequential' (every episode exactly once)")
+    env.scheduler.seed_stream(env.scheduler.seed)  # restart the split: repeated evaluations see the same episodes
     total = len(env.scheduler.share)
     rows: list[dict[str, Any]] = []
     bar = tqdm(total=total, desc=desc, disable=not progress, dynamic_ncols=True)
