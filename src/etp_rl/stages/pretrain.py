@@ -116,8 +116,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
         scheduler.step()
-        row = {"iteration": it, "train/loss": float(loss), "train/sap_loss": float(out["sap"]),
-               "train/mlm_loss": float(out["mlm"]), "train/sap_acc": float(out["sap_acc"]),
+        row = {"iteration": it, "train/loss": loss.item(), "train/sap_loss": out["sap"].item(),
+               "train/mlm_loss": out["mlm"].item(), "train/sap_acc": float(out["sap_acc"]),
                "train/mlm_acc": float(out["mlm_acc"]), "train/lr": scheduler.get_last_lr()[0],
                "time/iter_s": time.perf_counter() - t0}
         last = it + 1 == p.num_steps

@@ -92,7 +92,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 out = loss_fn(batch[s::G])
                 loss = sum(v for k, v in out.items() if k.startswith("loss_"))
                 (loss / (G if r.rollout_grad_reduce == "mean" else 1)).backward()
-                total += float(loss)
+                total += loss.item()
                 stats.append(out.detach())
             grad_norm = (torch.nn.utils.clip_grad_norm_(trainable, o.max_grad_norm) if o.max_grad_norm
                          else torch.tensor(float("nan")))

@@ -1,0 +1,35 @@
+"""A fast analytic world for stage tests: registers ``env.name=box`` (tests/envs/_box_sim.py) in ``WORLDS``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hydra import compose, initialize_config_module
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "envs"))
+
+from _box_sim import BoxSim, box_episodes  # noqa: E402
+
+import etp_rl.config  # noqa: E402,F401
+from etp_rl.envs import factory  # noqa: E402
+from etp_rl.sim.base import SimSettings  # noqa: E402
+
+SPLIT_SIZES = {"train": 40, "val_seen": 8, "val_unseen": 8}
+SPLIT_SEEDS = {"train": 0, "val_seen": 1, "val_unseen": 2}
+
+
+def _box_world(c, batch_size, split):
+    return (BoxSim(batch_size, SimSettings(image_size=24)),
+            box_episodes(SPLIT_SIZES[split], seed=SPLIT_SEEDS[split]), None)
+
+
+factory.WORLDS["box"] = _box_world
+
+
+def box_cfg(stage: str, run_dir: Path, *overrides: str):
+    """The composed root config for ``stage`` on the box world with tiny budgets."""
+    base = [f"stage={stage}", "env.name=box", "env.max_steps=5", "env.max_ghosts=24", f"+run_dir={run_dir}",
+            "model.hidden_size=32", "model.ffn_size=64", "model.num_text_layers=1", "model.num_dpft_layers=1"]
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        return compose("config", overrides=base + list(overrides))

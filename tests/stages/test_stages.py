@@ -1,0 +1,127 @@
+"""The stages run end to end on a tiny world, learn, write what they promise, and resume exactly."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from _box_world import box_cfg
+from etp_rl.runtime import MetricsLogger, load_checkpoint, read_jsonl
+from etp_rl.train import run_stage
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pretrain")
+    cfg = box_cfg("pretrain", d, "pretrain.num_steps=40", "pretrain.num_collect_episodes=40",
+                  "pretrain.val_samples=8", "pretrain.val_every=20", "pretrain.batch_size=16",
+                  "pretrain.optim.lr=1e-3", "pretrain.optim.warmup_steps=5")
+    run_stage(cfg)
+    return d
+
+
+def test_pretrain_learns_sap_and_writes_run(pretrained):
+    rows = read_jsonl(pretrained / "metrics.jsonl")
+    val = [r for r in rows if "val/sap_acc" in r]
+    assert len(val) == 2
+    first_loss = sum(r["train/sap_loss"] for r in rows[:5]) / 5
+    last_loss = sum(r["train/sap_loss"] for r in rows[-5:]) / 5
+    assert last_loss < first_loss  # SAP is learned
+    for f in ("config.yaml", "metrics.csv", "curves.png", "checkpoints/best.pt", "checkpoints/ckpt_40.pt"):
+        assert (pretrained / f).is_file(), f
+
+
+def _interrupt_after(monkeypatch, n_rows: int) -> None:
+    orig = MetricsLogger.log
+    count = {"n": 0}
+
+    def log(self, row):
+        orig(self, row)
+        count["n"] += 1
+        if count["n"] == n_rows:
+            raise KeyboardInterrupt("simulated kill")
+
+    monkeypatch.setattr(MetricsLogger, "log", log)
+
+
+SFT = ("sft.num_iters=4", "sft.num_envs=4", "sft.eval_every=2", "sft.eval_episodes=4", "sft.optim.lr=1e-3")
+
+
+def test_sft_resume_equals_uninterrupted_run(pretrained, tmp_path, monkeypatch):
+    init = f"init_from={pretrained}"
+    run_stage(box_cfg("sft", tmp_path / "full", *SFT, init))
+    full = load_checkpoint(tmp_path / "full" / "checkpoints" / "ckpt_4.pt")
+    with monkeypatch.context() as m:
+        _interrupt_after(m, 2)  # killed right after iteration 2 (checkpoint ckpt_2 written)
+        with pytest.raises(KeyboardInterrupt):
+            run_stage(box_cfg("sft", tmp_path / "cut", *SFT, init))
+    run_stage(box_cfg("sft", tmp_path / "cut", *SFT, init, "resume=true"))
+    resumed = load_checkpoint(tmp_path / "cut" / "checkpoints" / "ckpt_4.pt")
+    for k, v in full["model"].items():
+        assert torch.equal(v, resumed["model"][k]), k
+    a = read_jsonl(tmp_path / "full" / "metrics.jsonl")
+    b = read_jsonl(tmp_path / "cut" / "metrics.jsonl")
+    assert [r["iteration"] for r in b] == [0, 1, 2, 3]
+    assert [r["train/loss_bc"] for r in a] == pytest.approx([r["train/loss_bc"] for r in b])
+    # trainable parameters moved away from the pretrained ones
+    pre = load_checkpoint(pretrained / "checkpoints" / "best.pt")["model"]
+    assert any(not torch.equal(pre[k], full["model"][k]) for k in pre)
+
+
+def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
+    cfg = box_cfg("rft", tmp_path, "rft.num_iters=2", "rft.group_size=4", "rft.num_groups=2", "rft.eval_every=2",
+                  "rft.eval_episodes=4", "rft.update_epochs=2", f"init_from={pretrained}")
+    run_stage(cfg)
+    pre = load_checkpoint(pretrained / "checkpoints" / "best.pt")["model"]
+    post = load_checkpoint(tmp_path / "checkpoints" / "ckpt_2.pt")["model"]
+    changed = {k.split(".")[0] for k in pre if not torch.equal(pre[k], post[k])}
+    assert changed and changed <= {"dpft", "refine", "sap_head"}, changed
+    rows = read_jsonl(tmp_path / "metrics.jsonl")
+    assert {"train/reward", "train/clip_fraction", "train/kl_to_ref", "eval/success", "eval/spl"} <= set(rows[-1])
+
+
+def test_eval_resumes_without_redoing_episodes(tmp_path, monkeypatch):
+    import etp_rl.stages.evaluate as ev
+
+    cfg = box_cfg("eval", tmp_path, "eval.policy=expert", "eval.num_envs=4", "eval.split=val_unseen")
+    orig = ev.evaluate
+
+    def killed(env, policy, on_episode=None, **kw):
+        calls = {"n": 0}
+
+        def cb(row, env_):
+            on_episode(row, env_)
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise KeyboardInterrupt
+
+        return orig(env, policy, on_episode=cb, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(ev, "evaluate", killed)
+        with pytest.raises(KeyboardInterrupt):
+            run_stage(cfg)
+    assert len(read_jsonl(tmp_path / "episodes.jsonl")) == 3
+    summary = run_stage(box_cfg("eval", tmp_path, "eval.policy=expert", "eval.num_envs=4", "eval.split=val_unseen",
+                                "resume=true"))
+    rows = read_jsonl(tmp_path / "episodes.jsonl")
+    assert sorted(r["episode_id"] for r in rows) == sorted(set(r["episode_id"] for r in rows))
+    assert len(rows) == 8 and summary["num_episodes"] == 8
+    assert summary["success"] == pytest.approx(1.0)
+    info = json.loads((tmp_path / "info.json").read_text())
+    assert info["split"] == "val_unseen" and info["resumed_from"] == 3
+
+
+def test_unbuilt_or_bad_stage_inputs_fail_clearly(tmp_path):
+    with pytest.raises(ValueError, match="init_from"):
+        run_stage(box_cfg("eval", tmp_path, "eval.policy=planner"))
+    with pytest.raises(ValueError, match="student_action"):
+        run_stage(box_cfg("sft", tmp_path, "sft.student_action=greedy"))
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])
