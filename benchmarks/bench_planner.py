@@ -2,7 +2,7 @@
 
 Sections (each prints a table; ``--json`` saves everything):
 
-1. ``speed``: graphs/s and peak RSS increase of forward (text encode + navigation) and forward+backward, for
+1. ``speed`` / ``memory``: graphs/s and peak torch allocation of forward (text encode + navigation) and forward+backward, for
    the chosen configs at B in ``--batches``, with 10-40 real nodes and 80-150 real text tokens per sample,
    against a per-sample loop (B=1 calls on unpadded inputs, Python loops over nodes for node features) checked
    equal to the batched logits.
@@ -22,12 +22,12 @@ import json
 import os
 import platform
 import statistics
-import threading
 import time
 from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
+from torch.profiler import ProfilerActivity, profile
 
 import etp_rl
 from etp_rl.envs.contract import (
@@ -51,54 +51,37 @@ from etp_rl.models import ETPPlanner, PlannerConfig, make_tokenizer, tokenize
 from etp_rl.paths import data_root
 
 CONF = Path(etp_rl.__file__).parent / "conf" / "model"
-PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
 # ----------------------------------------------------------------------------- measurement helpers
-class PeakRSS:
-    """Peak resident-set increase (MiB) during a block, sampled from /proc/self/statm every ~1 ms."""
+def peak_alloc_mib(fn) -> float:
+    """Peak of live torch CPU allocations (MiB) during one call, from the profiler's memory events.
 
-    def __enter__(self):
-        self.base = self.peak = self._rss()
-        self._stop = False
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-        return self
-
-    @staticmethod
-    def _rss() -> int:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * PAGE
-
-    def _run(self):
-        while not self._stop:
-            self.peak = max(self.peak, self._rss())
-            time.sleep(0.001)
-
-    def __exit__(self, *exc):
-        self._stop = True
-        self._t.join()
-        self.peak = max(self.peak, self._rss())
-        self.mib = (self.peak - self.base) / 2**20
+    Independent of the machine's load and of glibc's caching (unlike RSS)."""
+    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+        fn()
+    events = sorted((e.start_ns(), e.nbytes()) for e in prof.profiler.kineto_results.events()
+                    if e.name() == "[memory]")
+    cur = peak = 0
+    for _, n in events:
+        cur += n
+        peak = max(peak, cur)
+    return peak / 2**20
 
 
 def timed(fns: dict, reps: int) -> dict[str, dict[str, float]]:
     """Time several callables *interleaved* (rep 1 of each, rep 2 of each, ...) after one warm-up each, so
-    they share the machine's load. Returns {name: {min_ms, median_ms, mib}}; ``mib`` = peak RSS increase of the
-    first timed rep. The shared machine is noisy, so ``min`` is the headline figure (timeit's advice)."""
+    they share the machine's load. Returns {name: {min_ms, median_ms}}. The shared machine is noisy, so
+    ``min`` is the headline figure (timeit's advice)."""
     for fn in fns.values():
         fn()
     times: dict[str, list[float]] = {k: [] for k in fns}
-    mem: dict[str, float] = {}
     for _ in range(reps):
         for k, fn in fns.items():
-            with PeakRSS() as m:
-                t0 = time.perf_counter()
-                fn()
-                times[k].append(time.perf_counter() - t0)
-            mem.setdefault(k, m.mib)
-    return {k: {"min_ms": min(v) * 1e3, "median_ms": statistics.median(v) * 1e3, "mib": mem[k]}
-            for k, v in times.items()}
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: {"min_ms": min(v) * 1e3, "median_ms": statistics.median(v) * 1e3} for k, v in times.items()}
 
 
 def load_cfg(name: str, **kw) -> PlannerConfig:
@@ -168,7 +151,7 @@ def nll(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 # ----------------------------------------------------------------------------- sections
-def bench_speed(names, batches, reps, reps_paper, check_b=4):
+def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
     rows = []
     for name in names:
         cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
@@ -204,12 +187,16 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4):
                 nll(per_sample_logits(p, td), tgt).backward()
 
             res = {"config": name, "B": B, "check_max_abs_err": err}
-            tm = timed({"fwd": fwd_batched, "fwd_ps": fwd_single, "fwdbwd": bwd_batched, "fwdbwd_ps": bwd_single}, r)
-            for key, v in tm.items():
-                res[key + "_ms"], res[key + "_median_ms"], res[key + "_mib"] = v["min_ms"], v["median_ms"], v["mib"]
-                res[key + "_gps"] = B / v["min_ms"] * 1e3
-            res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
-            res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
+            fns = {"fwd": fwd_batched, "fwd_ps": fwd_single, "fwdbwd": bwd_batched, "fwdbwd_ps": bwd_single}
+            if memory_only:
+                for key, fn in fns.items():
+                    res[key + "_peak_mib"] = peak_alloc_mib(fn)
+            else:
+                for key, v in timed(fns, r).items():
+                    res[key + "_ms"], res[key + "_median_ms"] = v["min_ms"], v["median_ms"]
+                    res[key + "_gps"] = B / v["min_ms"] * 1e3
+                res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
+                res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
             print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
             rows.append(res)
     return rows
@@ -327,7 +314,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--configs", nargs="+", default=["tiny", "base", "paper"])
     ap.add_argument("--batches", nargs="+", type=int, default=[8, 32])
-    ap.add_argument("--sections", nargs="+", default=["speed", "padding", "bf16"])
+    ap.add_argument("--sections", nargs="+", default=["speed", "memory", "padding", "bf16"])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--reps-paper", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
@@ -341,6 +328,8 @@ def main() -> None:
     t0 = time.time()
     if "speed" in args.sections:
         out["speed"] = bench_speed(args.configs, args.batches, args.reps, args.reps_paper)
+    if "memory" in args.sections:
+        out["memory"] = bench_speed(args.configs, args.batches, 0, 0, memory_only=True)
     if "padding" in args.sections:
         r = args.reps_paper if args.padding_config == "paper" else args.reps
         out["padding"] = bench_padding(args.padding_config, 32, r)
