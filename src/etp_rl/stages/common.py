@@ -23,9 +23,10 @@ from etp_rl.envs import METRIC_KEYS, TopoNavEnv
 from etp_rl.envs.factory import WORLDS, env_config, make_env
 from etp_rl.models import ETPPlanner, make_planner
 from etp_rl.runtime import load_checkpoint, seed_everything
+from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
-    "RunContext", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
+    "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
     "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "resume_or_init",
 ]
 
@@ -36,6 +37,21 @@ log = logging.getLogger(__name__)
 class RunContext:
     run_dir: Path
     resume: bool
+    rank: int = 0
+    world_size: int = 1
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+
+class NullLogger:
+    """Stands in for ``MetricsLogger`` on ranks > 0 (only rank 0 writes)."""
+
+    jsonl = None
+
+    def log(self, row: dict[str, Any]) -> None:
+        pass
 
 
 def _hydra_output_dir() -> Path | None:
@@ -48,13 +64,16 @@ def _hydra_output_dir() -> Path | None:
 
 
 def start_run(cfg: DictConfig) -> RunContext:
-    """Seed, pick the run folder (Hydra's, or ``cfg.run_dir``) and write the resolved config before step 1."""
+    """Join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's, or ``cfg.run_dir``) and
+    write the resolved config before step 1 (rank 0)."""
+    rank, world = init_distributed()
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    seed_everything(int(cfg.seed))
-    log.info("run folder: %s", run_dir)
-    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)))
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        log.info("run folder: %s", run_dir)
+    seed_everything(int(cfg.seed) + rank)
+    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world)
 
 
 def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:
@@ -72,7 +91,8 @@ def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buc
 
 def build_env(
     cfg: DictConfig, *, split: str, num_envs: int, subset: str = "all", seed: int = 0,
-    episode_filter: Callable[[Any], bool] | None = None, max_episodes: int = -1, **overrides: Any,
+    episode_filter: Callable[[Any], bool] | None = None, max_episodes: int = -1, worker_id: int = 0,
+    num_workers: int = 1, **overrides: Any,
 ) -> TopoNavEnv:
     """``make_env(cfg.env)`` on ``split`` with ``num_envs`` slots; ``subset`` picks the 90/10 part of train."""
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
@@ -86,7 +106,7 @@ def build_env(
         eps = eps[:max_episodes]
     if not eps:
         raise ValueError(f"no episodes left in split {split!r} after subset={subset!r}")
-    return make_env(c, sim=sim, episodes=eps, gt=gt, seed=seed)
+    return make_env(c, sim=sim, episodes=eps, gt=gt, seed=seed, worker_id=worker_id, num_workers=num_workers)
 
 
 def build_planner(cfg: DictConfig, env: TopoNavEnv) -> ETPPlanner:

@@ -23,8 +23,10 @@ from etp_rl.objectives import GroupAdvantage, GRPOLoss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
 )
+from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.common import (
-    build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score, start_run,
+    NullLogger, build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score,
+    start_run,
 )
 
 __all__ = ["run"]
@@ -41,12 +43,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not cfg.get("init_from") and not ctx.resume:
         log.warning("rft without init_from: the reference policy is the random initialisation")
     # --- env (group mode), planner, reference, loss, optimiser
-    env = build_env(cfg, split="train", num_envs=G * r.num_groups, subset=r.train_subset, schedule="shuffle",
-                    group_size=G, seed=int(cfg.seed))
+    num_groups = shard(r.num_groups, "rft.num_groups")  # global groups fixed, G unchanged, split across ranks
+    env = build_env(cfg, split="train", num_envs=G * num_groups, subset=r.train_subset, schedule="shuffle",
+                    group_size=G, seed=int(cfg.seed), worker_id=ctx.rank, num_workers=ctx.world_size)
     eval_env = build_env(cfg, split=r.eval_split, num_envs=min(16, G * r.num_groups), schedule="sequential",
-                         back_algo="control", seed=int(cfg.seed), max_episodes=r.eval_episodes)
+                         back_algo="control", seed=int(cfg.seed), max_episodes=r.eval_episodes) if ctx.is_main else None
     planner = build_planner(cfg, env)
     ckpt = resume_or_init(ctx, cfg, planner)
+    broadcast_module(planner)
     freeze(planner, trainable=list(r.trainable), dropout_in_frozen=r.dropout_in_frozen)
     actor = make_actor(planner, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
     loss_fn = GRPOLoss(actor, **OmegaConf.to_container(r.loss, resolve=True))  # reference = actor now (SFT)
@@ -64,21 +68,25 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         load_env_state(env, ckpt["env_state"])
         set_rng_state(ckpt["rng"])
         start, best = ckpt["iteration"], ckpt["best_score"]
-    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
+              else NullLogger())
     trainable = [p for p in planner.parameters() if p.requires_grad]
 
     def save(it_next: int, name: str) -> None:
+        if not ctx.is_main:
+            return
         save_checkpoint(ctx.run_dir / "checkpoints" / name, {
             "stage": "rft", "iteration": it_next, "model": planner.state_dict(), "loss": loss_fn.state_dict(),
             "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": rng_state(),
             "env_state": env_state(env), "best_score": best})
 
-    bar = tqdm(range(start, r.num_iters), desc="rft", initial=start, total=r.num_iters, dynamic_ncols=True)
+    bar = tqdm(range(start, r.num_iters), desc="rft", initial=start, total=r.num_iters, dynamic_ncols=True,
+               disable=not ctx.is_main)
     for it in bar:
         t0 = time.perf_counter()
         # --- collect: G rollouts of each episode, in one batch [B = groups*G, T]
         planner.train()
-        group_ids = torch.arange(it * r.num_groups, (it + 1) * r.num_groups)
+        group_ids = torch.arange(it * r.num_groups, (it + 1) * r.num_groups)[ctx.rank * num_groups:][:num_groups]
         batch = group_rollout(env, actor, group_ids, group_size=G, max_steps=env.max_steps + 1)
         t_collect = time.perf_counter() - t0
         # --- advantages: (R - mean_G) / (std_G + eps), broadcast to every step
@@ -87,13 +95,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         stats = []
         for _ in range(r.update_epochs):
             optimizer.zero_grad()
-            total = 0.0
             for s in range(G):
                 out = loss_fn(batch[s::G])
                 loss = sum(v for k, v in out.items() if k.startswith("loss_"))
                 (loss / (G if r.rollout_grad_reduce == "mean" else 1)).backward()
-                total += loss.item()
                 stats.append(out.detach())
+            average_gradients(trainable)
             grad_norm = (torch.nn.utils.clip_grad_norm_(trainable, o.max_grad_norm) if o.max_grad_norm
                          else torch.tensor(float("nan")))
             optimizer.step()
@@ -112,7 +119,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                **{f"train/{k}": v for k, v in mean_stat.items()}}
         # --- evaluate + checkpoint
         last = it + 1 == r.num_iters
-        if (it + 1) % r.eval_every == 0 or last:
+        if ctx.is_main and ((it + 1) % r.eval_every == 0 or last):
             summary, _ = evaluate(eval_env, actor, progress=False)
             score = selection_score(summary, r.select_metric)
             row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
@@ -122,6 +129,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             save(it + 1, f"ckpt_{it + 1}.pt")
             bar.set_postfix(R=f"{row['train/reward']:.2f}", sr=f"{summary['success']:.2f}", best=f"{best:.2f}")
         logger.log(row)
+    if not ctx.is_main:
+        return {"best_score": best, "run_dir": str(ctx.run_dir)}
     rows = read_jsonl(logger.jsonl)
     plot_curves(rows, ["train/reward", "train/success", "eval/success", "eval/spl", "train/clip_fraction",
                        "train/kl_to_ref"], ctx.run_dir / "curves.png", title="GRPO RFT")

@@ -24,8 +24,10 @@ from etp_rl.objectives.dagger import DAggerLoss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
 )
+from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.common import (
-    build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score, start_run,
+    NullLogger, build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score,
+    start_run,
 )
 
 __all__ = ["run"]
@@ -37,12 +39,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = start_run(cfg)
     s = cfg.sft
     # --- env, planner, loss, optimiser
-    env = build_env(cfg, split="train", num_envs=s.num_envs, subset=s.train_subset, schedule="shuffle",
-                    seed=int(cfg.seed))
+    num_envs = shard(s.num_envs, "sft.num_envs")  # the global batch is fixed; each rank plays its share
+    env = build_env(cfg, split="train", num_envs=num_envs, subset=s.train_subset, schedule="shuffle",
+                    seed=int(cfg.seed), worker_id=ctx.rank, num_workers=ctx.world_size)
     eval_env = build_env(cfg, split=s.eval_split, num_envs=s.num_envs, schedule="sequential", back_algo="control",
-                         seed=int(cfg.seed), max_episodes=s.eval_episodes)
+                         seed=int(cfg.seed), max_episodes=s.eval_episodes) if ctx.is_main else None
     planner = build_planner(cfg, env)
     ckpt = resume_or_init(ctx, cfg, planner)
+    broadcast_module(planner)
     actor = make_actor(planner)
     loss_fn = DAggerLoss(actor)
     o = s.optim
@@ -52,7 +56,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     student = s.student_action
     if student not in ("sample", "argmax"):
         raise ValueError(f"sft.student_action must be 'sample' or 'argmax', got {student!r}")
-    frames = s.num_envs * env.max_steps
+    frames = num_envs * env.max_steps
     collector, mixer = make_dagger_collector(
         env, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC)
@@ -63,15 +67,19 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         load_env_state(env, ckpt["env_state"])
         set_rng_state(ckpt["rng"])
         start, best = ckpt["iteration"], ckpt["best_score"]
-    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
+              else NullLogger())
 
     def save(it_next: int, path_name: str) -> None:
+        if not ctx.is_main:
+            return
         save_checkpoint(ctx.run_dir / "checkpoints" / path_name, {
             "stage": "sft", "iteration": it_next, "model": planner.state_dict(), "optimizer": optimizer.state_dict(),
             "scheduler": scheduler.state_dict(), "rng": rng_state(), "env_state": env_state(env),
             "best_score": best, "model_cfg": dict(planner.cfg.__dict__)})
 
-    bar = tqdm(range(start, s.num_iters), desc="sft", initial=start, total=s.num_iters, dynamic_ncols=True)
+    bar = tqdm(range(start, s.num_iters), desc="sft", initial=start, total=s.num_iters, dynamic_ncols=True,
+               disable=not ctx.is_main)
     it_data = iter(collector)
     for it in bar:
         t0 = time.perf_counter()
@@ -86,6 +94,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         out = loss_fn(batch.reshape(-1))
         optimizer.zero_grad()
         out["loss_bc"].backward()
+        average_gradients(planner.parameters())
         if o.max_grad_norm:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
@@ -99,7 +108,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0}
         # --- evaluate + checkpoint
         last = it + 1 == s.num_iters
-        if (it + 1) % s.eval_every == 0 or last:
+        if ctx.is_main and ((it + 1) % s.eval_every == 0 or last):
             summary, _ = evaluate(eval_env, actor, progress=False)
             score = selection_score(summary, s.select_metric)
             row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
@@ -110,6 +119,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             bar.set_postfix(sr=f"{summary['success']:.2f}", spl=f"{summary['spl']:.2f}", best=f"{best:.2f}")
         logger.log(row)
     collector.shutdown()
+    if not ctx.is_main:
+        return {"best_score": best, "run_dir": str(ctx.run_dir)}
     rows = read_jsonl(logger.jsonl)
     plot_curves(rows, ["train/loss_bc", "train/expert_agreement", "train/teacher_ratio", "train/success",
                        "eval/success", "eval/spl"], ctx.run_dir / "curves.png", title="DAgger SFT")
