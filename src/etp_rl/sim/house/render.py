@@ -130,10 +130,11 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     inv_yc = 1.0 / yc
     sfc = torch.where(yc < 0, -hc * inv_yc, (Hw - hc) * inv_yc)  # floor / ceiling z-depth per row
     fl = int((yc >= 0).sum())  # rows [0, fl) look up (ceiling), [fl, H) down (floor)
-    # ---- walls: one per column
+    # ---- walls: one per column; heights are kept in wall-texture rows (NY rows over the wall height)
     sw = hits.s_wall.reshape(N, 1)
-    ywall = torch.addcmul(torch.full((1,), hc), yc, sw)  # [N,H] height of the wall point in each row
-    in_wall = (ywall >= 0) & (ywall <= Hw)
+    ky = WALL_NY / Hw
+    yrow = torch.addcmul(torch.full((1,), hc * ky), yc * ky, sw)  # [N,H] wall texture row of each pixel
+    in_wall = (yrow >= 0) & (yrow < WALL_NY)
     depth = torch.where(in_wall, sw, sfc)
     ox, oz = pos[:, 0:1].float(), pos[:, 2:3].float()
     hx = ox + hits.s_wall * hits.dx
@@ -152,22 +153,22 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     lvl = ((wshade - _SHADE_LO) * ((_NS - 1) / (_SHADE_HI - _SHADE_LO))).round().long().clamp_(0, _NS - 1)
     T = int(_shaded_wall_table().numel() // (_NS * WALL_NA * WALL_NY))
     base = (((lvl * T + rtype) * WALL_NA + aidx) * WALL_NY).reshape(N, 1)
-    yidx = (ywall * (WALL_NY / Hw)).long().clamp_(0, WALL_NY - 1)
-    colour = _flat_gather(_shaded_wall_table(), yidx.add_(base))
-    # ---- floor rows: one gather from the house's floor texture; ceiling rows: a shaded constant
+    colour = _flat_gather(_shaded_wall_table(), yrow.long().clamp_(0, WALL_NY - 1).add_(base))
+    # ---- floor rows: one gather from the house's floor texture (points beyond the wall are clamped to it, so
+    # every index stays inside the texture); ceiling rows: a shaded constant
     tex = scene.floor
     fxn, fzn = tex.shape[1], tex.shape[2]
-    sf = sfc[fl:] / scene.floor_texel
+    sf = torch.minimum((sfc[fl:] / scene.floor_texel)[None], (hits.s_wall / scene.floor_texel).reshape(K, R, 1))
     fox = ((ox - scene.floor_origin[:, 0:1]) / scene.floor_texel)[..., None]  # [K,1,1]
     foz = ((oz - scene.floor_origin[:, 1:2]) / scene.floor_texel)[..., None]
-    fi = torch.addcmul(fox, hits.dx[..., None], sf).long().clamp_(0, fxn - 1)
-    fj = torch.addcmul(foz, hits.dz[..., None], sf).long().clamp_(0, fzn - 1)
+    fi = torch.addcmul(fox, hits.dx[..., None], sf).long()
+    fj = torch.addcmul(foz, hits.dz[..., None], sf).long()
     frow = (scene.scene_row * (fxn * fzn))[:, None, None]
-    floor_c = _flat_gather(tex, fi.mul_(fzn).add_(fj).add_(frow)).reshape(N, -1)
-    ceil_row = _shade_packed(torch.full((fl,), (236 << 16) | (236 << 8) | 232, dtype=torch.int32),
-                             0.97 / (1.0 + 0.045 * sfc[:fl]))
-    bg = torch.cat([ceil_row.expand(N, fl), floor_c], dim=1)
-    colour = torch.where(in_wall, colour, bg)
+    bg = torch.empty((N, H), dtype=torch.int32)
+    bg[:, :fl] = _shade_packed(torch.full((fl,), (236 << 16) | (236 << 8) | 232, dtype=torch.int32),
+                               0.97 / (1.0 + 0.045 * sfc[:fl]))
+    bg[:, fl:] = _flat_gather(tex, fi.mul_(fzn).add_(fj).add_(frow)).reshape(N, -1)
+    colour = torch.where(in_wall, colour, bg, out=bg)
     # ---- partial boxes, far to near, only on the columns that have them
     for li in reversed(range(hits.layer_s_in.shape[-1])):
         s_in = hits.layer_s_in[..., li].reshape(N)

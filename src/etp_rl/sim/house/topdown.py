@@ -57,8 +57,14 @@ def save_topdown(path: str | Path, house: House, trajectory: np.ndarray | None =
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    import textwrap
+
     W, D = house.size
-    fig, ax = plt.subplots(figsize=(max(4.0, 0.55 * W), max(3.2, 0.55 * D) + (0.6 if instruction else 0)), dpi=140)
+    fw, fh = max(4.0, 0.55 * W), max(3.2, 0.55 * D) + 0.4
+    lines = textwrap.wrap(instruction, width=int(fw * 17)) if instruction else []
+    text_h = 0.11 * len(lines) + (0.15 if lines else 0.0)
+    fig = plt.figure(figsize=(fw, fh + text_h), dpi=140)
+    ax = fig.add_axes((0.1, (text_h + 0.35) / (fh + text_h), 0.86, (fh - 0.75) / (fh + text_h)))
     draw_house(ax, house)
     if reference_path is not None and len(reference_path):
         rp = np.asarray(reference_path)
@@ -71,9 +77,8 @@ def save_topdown(path: str | Path, house: House, trajectory: np.ndarray | None =
     if trajectory is not None or reference_path is not None:
         ax.legend(loc="lower right", fontsize=6)
     ax.set_title(title or house.house_id, fontsize=8)
-    if instruction:
-        fig.text(0.02, 0.01, instruction, fontsize=6, wrap=True, va="bottom")
-    fig.tight_layout()
+    if lines:
+        fig.text(0.02, 0.02 / (fh + text_h), "\n".join(lines), fontsize=6, va="bottom", family="sans-serif")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
