@@ -12,11 +12,15 @@ __all__ = ["PretrainConfig", "PretrainSource"]
 @dataclass
 class PretrainSource:
     name: str = "r2r"
-    """Episode source: a split family of the world (r2r | rxr | aug)."""
+    """Source name; without ``path`` it is the world's episode family (``env.dataset``: r2r | rxr)."""
     task_id: int = 1
-    """1 R2R-style, 2 RxR-style, 3 augmented / LLM-annotated."""
+    """1 R2R-style, 2 RxR-style, 3 augmented / LLM-annotated (written onto every sample of the source)."""
     weight: float = 1.0
-    """Sampling weight of this source."""
+    """Sampling weight of this source (batches mix sources in these proportions)."""
+    path: str | None = None
+    """An R2R-CE-format episode file in the same world (speaker / annotation outputs); null = the world's own."""
+    max_episodes: int = -1
+    """Episodes of this source rendered into the offline set (-1: ``pretrain.num_collect_episodes``)."""
 
 
 @dataclass

@@ -92,13 +92,20 @@ def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buc
 def build_env(
     cfg: DictConfig, *, split: str, num_envs: int, subset: str = "all", seed: int = 0,
     episode_filter: Callable[[Any], bool] | None = None, max_episodes: int = -1, worker_id: int = 0,
-    num_workers: int = 1, **overrides: Any,
+    num_workers: int = 1, episodes: Sequence[Any] | None = None, **overrides: Any,
 ) -> TopoNavEnv:
-    """``make_env(cfg.env)`` on ``split`` with ``num_envs`` slots; ``subset`` picks the 90/10 part of train."""
+    """``make_env(cfg.env)`` on ``split`` with ``num_envs`` slots; ``subset`` picks the 90/10 part of train.
+
+    ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses).
+    """
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
     if c.name not in WORLDS:
         raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")
-    sim, episodes, gt = WORLDS[c.name](c, num_envs, split)
+    sim, world_episodes, gt = WORLDS[c.name](c, num_envs, split)
+    if episodes is not None:
+        episodes, gt = episodes, None
+    else:
+        episodes = world_episodes
     eps = [e for e in episodes if subset_of(e.trajectory_id, subset)]
     if episode_filter is not None:
         eps = [e for e in eps if episode_filter(e)]

@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig
 from tqdm.auto import tqdm
 
+from etp_rl.data import load_episodes
 from etp_rl.envs.contract import ACTION_MASK, ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS, TASK_ID
 from etp_rl.models import ETPPlanner
 from etp_rl.objectives.pretrain import mask_tokens, mlm_loss, sap_loss
@@ -26,9 +27,9 @@ from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
 )
 from etp_rl.stages.common import build_env, build_planner, resume_or_init, start_run
-from etp_rl.stages.pretrain_data import ExpertSteps, collect_expert_steps
+from etp_rl.stages.pretrain_data import ExpertSteps, MixedSteps, collect_expert_steps
 
-__all__ = ["run", "pretrain_losses", "validate"]
+__all__ = ["run", "pretrain_losses", "validate", "source_steps"]
 
 log = logging.getLogger(__name__)
 
@@ -66,18 +67,38 @@ def validate(planner: ETPPlanner, data: ExpertSteps, *, mask_prob: float, batch_
     return {"sap_acc": sap_hits / max(n, 1), "mlm_acc": mlm_hits / max(mlm_n, 1)}
 
 
-def _steps(cfg: DictConfig, split: str, num_episodes: int, desc: str) -> ExpertSteps:
+def source_steps(cfg: DictConfig, source: Any, split: str, num_episodes: int) -> tuple[ExpertSteps, Any]:
+    """Render ``source``'s expert trajectories on ``split`` (its own file, or the world's ``source.name`` family).
+
+    RxR-style sources follow their reference path (``expert.mode=rxr``), the others the shortest path.
+    """
+    overrides: dict[str, Any] = {}
+    episodes = None
+    if source.path:
+        episodes = load_episodes(source.path).episodes
+    else:
+        overrides["dataset"] = source.name
+    if source.task_id == 2:
+        overrides["expert"] = {"mode": "rxr"}
     env = build_env(cfg, split=split, num_envs=16, schedule="sequential", seed=int(cfg.seed),
-                    max_episodes=num_episodes)
-    return collect_expert_steps(env, desc=desc), env
+                    max_episodes=num_episodes, episodes=episodes, **overrides)
+    steps = collect_expert_steps(env, desc=f"expert steps ({source.name}, {split})")
+    steps.steps[TASK_ID] = torch.full_like(steps.steps[TASK_ID], int(source.task_id))
+    return steps, env
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = start_run(cfg)
     p = cfg.pretrain
-    # --- offline data: expert trajectories rendered once
-    train, env = _steps(cfg, "train", p.num_collect_episodes, "expert steps (train)")
-    val, _ = _steps(cfg, p.val_split, p.val_samples, f"expert steps ({p.val_split})")
+    # --- offline data: expert trajectories of every source rendered once
+    parts = []
+    for src in p.sources:
+        n = src.max_episodes if src.max_episodes > 0 else p.num_collect_episodes
+        steps, env = source_steps(cfg, src, "train", n)
+        parts.append((steps, src.weight))
+        log.info("source %s (task %d): %d steps / %d trajectories", src.name, src.task_id, len(steps), steps.num_traj)
+    train = MixedSteps(parts)
+    val, _ = source_steps(cfg, p.sources[0], p.val_split, p.val_samples)
     log.info("pretraining data: %d train steps / %d trajectories; %d %s steps", len(train), train.num_traj,
              len(val), p.val_split)
     # --- planner, optimiser

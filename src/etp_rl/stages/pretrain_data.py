@@ -19,7 +19,7 @@ from etp_rl.envs import TopoNavEnv
 from etp_rl.envs.contract import EXPERT_ACTION
 from etp_rl.models.baselines import ExpertPolicy
 
-__all__ = ["ExpertSteps", "collect_expert_steps"]
+__all__ = ["ExpertSteps", "MixedSteps", "collect_expert_steps"]
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,32 @@ class ExpertSteps:
         earlier = first + (torch.rand(batch_size, generator=generator) * (last - first).float()).long()
         take_last = (torch.rand(batch_size, generator=generator) < stop_prob) | (last == first)
         return self.steps[torch.where(take_last, last, earlier)]
+
+
+class MixedSteps:
+    """Several sources' ``ExpertSteps`` sampled in proportion to their weights (joint multi-source pretraining)."""
+
+    def __init__(self, sources: list[tuple[ExpertSteps, float]]) -> None:
+        if not sources:
+            raise ValueError("MixedSteps needs at least one source")
+        self.sources = [s for s, _ in sources]
+        w = torch.tensor([float(w) for _, w in sources])
+        if (w < 0).any() or w.sum() <= 0:
+            raise ValueError(f"source weights must be >= 0 with a positive sum, got {w.tolist()}")
+        self.probs = w / w.sum()
+
+    def __len__(self) -> int:
+        return sum(len(s) for s in self.sources)
+
+    @property
+    def num_traj(self) -> int:
+        return sum(s.num_traj for s in self.sources)
+
+    def sample_batch(self, batch_size: int, *, stop_prob: float, generator: torch.Generator) -> TensorDict:
+        which = torch.multinomial(self.probs, batch_size, replacement=True, generator=generator)
+        parts = [self.sources[k].sample_batch(int((which == k).sum()), stop_prob=stop_prob, generator=generator)
+                 for k in range(len(self.sources)) if bool((which == k).any())]
+        return torch.cat(parts) if len(parts) > 1 else parts[0]
 
 
 @torch.no_grad()
