@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase, ExplorationType, GymEnv, SerialEnv
+from torchrl.envs import EnvBase, ExplorationType, GymEnv, GymWrapper, SerialEnv
 from torchrl.modules import ProbabilisticActor
 
 from etp_rl.collectors import GroupRollout, group_rollout
@@ -105,6 +106,21 @@ def test_gym_serial_env_seeded_alike_per_group():
     lengths = greedy["collector", "mask"].sum(1)
     assert (lengths[0::2] == lengths[1::2]).all()  # greedy members of a group replay the same episode
     env.close()
+
+
+def test_gym_vector_env_seeded_alike_per_group():
+    venv = gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")] * 4,
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    env = GymWrapper(venv, categorical_action_encoding=True)
+    data = group_rollout(env, None, torch.tensor([7, 8]), group_size=2, max_steps=200)
+    start = data["observation"][:, 0]
+    assert torch.equal(start[0], start[1]) and torch.equal(start[2], start[3]) and not torch.equal(start[0], start[2])
+    lengths = data["collector", "mask"].sum(1)
+    torch.testing.assert_close(data["episode_return"][:, 0, 0], lengths.float())  # CartPole: reward 1 per step
+    reference = SerialEnv(4, _cartpole)
+    ref = group_rollout(reference, None, torch.tensor([7, 8]), group_size=2, max_steps=1)
+    torch.testing.assert_close(ref["observation"][:, 0], start)  # same seeds -> same starts as SerialEnv
+    reference.close()
 
 
 if __name__ == "__main__":

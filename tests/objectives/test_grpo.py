@@ -152,6 +152,24 @@ def test_given_reference_and_ref_log_prob_key():
         GRPOLoss(actor, reference=make_continuous_actor())
 
 
+def test_reference_runs_in_eval_mode_and_modes_are_restored():
+    torch.manual_seed(0)
+    net = nn.Sequential(nn.Linear(5, 16), nn.Dropout(0.5), nn.Linear(16, 4), nn.Dropout(0.5))
+    body = TensorDictModule(net, in_keys=["obs"], out_keys=["logits"])
+    actor = ProbabilisticActor(body, in_keys=["logits"], distribution_class=torch.distributions.Categorical,
+                               return_log_prob=True)
+    actor.train()
+    net[3].eval()  # mixed modes, as a policy with frozen parts has
+    data = make_padded_data(actor, pad=False, masked=False)
+    loss = GRPOLoss(actor, kl_estimator="exact", aggregation="step_mean")
+    seen = []
+    hook = net[1].register_forward_hook(lambda m, i, o: seen.append(m.training))
+    loss(data)
+    hook.remove()
+    assert seen == [True, False]  # current policy with dropout, then the reference without
+    assert net[1].training and not net[3].training and actor.training
+
+
 def test_set_keys_round_trip_and_errors():
     actor = make_masked_actor()
     data = make_padded_data(actor)
