@@ -6,8 +6,8 @@ Sections (each prints a table; ``--json`` saves everything):
    the chosen configs at B in ``--batches``, with 10-40 real nodes and 80-150 real text tokens per sample,
    against a per-sample loop (B=1 calls on unpadded inputs, Python loops over nodes for node features) checked
    equal to the batched logits.
-2. ``padding``: text encode (+ one navigation forward) on real R2R val_unseen instruction lengths, padded to the
-   batch's longest vs padded to 150 (the reference's ``max_text_len``).
+2. ``padding``: text encode (+ one navigation forward) on real R2R val_unseen instruction lengths: padded to 150
+   (the reference's ``max_text_len``) vs padded to the batch's longest vs trimmed + packed (the default).
 3. ``bf16``: fp32 vs bf16 autocast at the issue's anchor shape (B=32, L=80, N=30), with the logit error.
 
 Run: ``python benchmarks/bench_planner.py --configs tiny base paper --batches 8 32 --json out.json``.
@@ -225,15 +225,20 @@ def bench_padding(name, B, reps, num_batches=3):
     res = {"config": name, "B": B, **stats, "batch_longest": [int(m.sum(1).max()) for _, m in batches]}
     task = torch.ones(B, dtype=torch.long)
     graph_td = make_batch(cfg, B, seed=5)
-    tot = {"text_trim": 0.0, "text_150": 0.0, "step_trim": 0.0, "step_150": 0.0}
+    tot = {"text_150": 0.0, "text_trim": 0.0, "text_packed": 0.0, "step_150": 0.0, "step_packed": 0.0}
     for ids, mask in batches:
-        def text_trim():
+        def text_150():  # the reference: every instruction padded to 150, every layer runs on the padding
+            with torch.no_grad():
+                return p.text_encoder(ids, mask, task, packed=False), mask
+
+        def text_trim():  # padded to the batch's longest real length
+            with torch.no_grad():
+                Lt = int(mask.sum(1).max())
+                return p.text_encoder(ids[:, :Lt], mask[:, :Lt], task, packed=False), mask[:, :Lt]
+
+        def text_packed():  # trimmed + packed (the planner's default, ``encode_text``)
             with torch.no_grad():
                 return p.encode_text(ids, mask, task)
-
-        def text_150():
-            with torch.no_grad():
-                return p.text_encoder(ids, mask, task), mask
 
         def step(enc):
             def f():
@@ -242,20 +247,21 @@ def bench_padding(name, B, reps, num_batches=3):
                     p.graph_forward(t, m, graph_td)
             return f
 
-        tm = timed({"text_trim": text_trim, "text_150": text_150, "step_trim": step(text_trim),
-                    "step_150": step(text_150)}, reps)
+        tm = timed({"text_150": text_150, "text_trim": text_trim, "text_packed": text_packed,
+                    "step_150": step(text_150), "step_packed": step(text_packed)}, reps)
         for k in tot:
             tot[k] += tm[k]["min_ms"] / 1e3
         with torch.no_grad():
-            a, ma = text_trim()
+            a, ma = text_packed()
             b, _ = text_150()
-        res.setdefault("max_abs_err_trim_vs_150", 0.0)
-        res["max_abs_err_trim_vs_150"] = max(res["max_abs_err_trim_vs_150"],
-                                             float((a[ma] - b[:, : a.shape[1]][ma]).abs().max()))
+        res.setdefault("max_abs_err_packed_vs_150", 0.0)
+        res["max_abs_err_packed_vs_150"] = max(res["max_abs_err_packed_vs_150"],
+                                               float((a[ma] - b[:, : a.shape[1]][ma]).abs().max()))
     for k, v in tot.items():
         res[k + "_ms"] = v / num_batches * 1e3
-    res["text_ratio"] = res["text_150_ms"] / res["text_trim_ms"]
-    res["step_ratio"] = res["step_150_ms"] / res["step_trim_ms"]
+    res["text_ratio_trim"] = res["text_150_ms"] / res["text_trim_ms"]
+    res["text_ratio_packed"] = res["text_150_ms"] / res["text_packed_ms"]
+    res["step_ratio_packed"] = res["step_150_ms"] / res["step_packed_ms"]
     print(json.dumps(res), flush=True)
     return res
 

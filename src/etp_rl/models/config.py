@@ -64,6 +64,8 @@ class PlannerConfig:
     """Dropout active inside frozen parts when the planner is in train mode. Reference: true (spec §8.3)."""
     text_cache: bool = True
     """Reuse text embeddings across steps of an episode when gradients are off (collection)."""
+    text_packing: bool = True
+    """Text encoder layers run their projections/FFN on real tokens only (packed); false = padded compute."""
     autocast_bf16: bool = False
     """Run the forward under CPU/GPU bfloat16 autocast (logits returned in float32)."""
 

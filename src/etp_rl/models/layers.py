@@ -99,6 +99,30 @@ class BertLayer(nn.Module):
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         return self.ffn(self.attention(x, x, mask))
 
+    def forward_packed(self, xp: torch.Tensor, idx: torch.Tensor, shape: tuple[int, int],
+                       mask: torch.Tensor) -> torch.Tensor:
+        """Same layer on *packed* real tokens ``xp`` [T,H] (``idx`` [T]: their flat positions in [B*L]).
+
+        Projections, LN and FFN run on the T real tokens only; just the SDPA core sees the padded [B,L] layout.
+        Real-token outputs equal ``forward`` on the padded batch.
+        """
+        B, L = shape
+        att, mha = self.attention, self.attention.attn
+        H = xp.shape[1]
+        h = mha.num_heads
+
+        def unpack(t: torch.Tensor) -> torch.Tensor:
+            return t.new_zeros(B * L, H).index_copy(0, idx, t).view(B, L, h, H // h).transpose(1, 2)
+
+        q, k, v = unpack(mha.query(xp)), unpack(mha.key(xp)), unpack(mha.value(xp))
+        if mask.dtype != q.dtype:
+            mask = mask.to(q.dtype)
+        p = mha.attn_dropout if self.training else 0.0
+        o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
+        o = o.transpose(1, 2).reshape(B * L, H).index_select(0, idx)
+        xp = att.norm(xp + att.dropout(att.dense(o)))
+        return self.ffn(xp)
+
 
 class PreLNLayer(nn.Module):
     """Pre-LN Transformer encoder layer (the reference's panorama encoder, ``create_transformer_encoder``).

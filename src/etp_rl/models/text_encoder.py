@@ -76,13 +76,25 @@ class TextEncoder(nn.Module):
         self.embeddings = TextEmbeddings(cfg)
         args = (cfg.hidden_size, cfg.num_heads, cfg.ffn_size, cfg.dropout, cfg.attn_dropout, cfg.layer_norm_eps)
         self.layers = nn.ModuleList(BertLayer(*args) for _ in range(cfg.num_text_layers))
+        self.packed = cfg.text_packing
 
-    def forward(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor) -> torch.Tensor:
+    def forward(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
+                packed: bool | None = None) -> torch.Tensor:
+        """[B,L] ids -> [B,L,H]. ``packed`` (default ``cfg.text_packing``): run projections/FFN on the real
+        tokens only (padding rows of the output are then zeros); False = the plain padded computation."""
         x = self.embeddings(input_ids, attention_mask, task_id)
-        mask = additive_key_mask(attention_mask.bool(), x.dtype)  # built once for all layers
+        am = attention_mask.bool()
+        mask = additive_key_mask(am, x.dtype)  # built once for all layers
+        if not (self.packed if packed is None else packed):
+            for layer in self.layers:
+                x = layer(x, mask)
+            return x
+        B, L, H = x.shape
+        idx = am.reshape(-1).nonzero().squeeze(1)  # [T] flat positions of the real tokens
+        xp = x.reshape(B * L, H).index_select(0, idx)
         for layer in self.layers:
-            x = layer(x, mask)
-        return x
+            xp = layer.forward_packed(xp, idx, (B, L), mask)
+        return xp.new_zeros(B * L, H).index_copy(0, idx, xp).view(B, L, H)
 
 
 def resolve_pretrained_path(name: str) -> Path:
