@@ -162,7 +162,11 @@ def main() -> None:
                    help="GymWrapper(gymnasium SyncVectorEnv) or SerialEnv of GymEnv (~6x slower here)")
     p.add_argument("--skip-plain", action="store_true")
     p.add_argument("--out", default="benchmarks/figures/grpo_cartpole")
+    p.add_argument("--plot-only", default=None, help="re-plot a saved JSON summary and exit")
     args = p.parse_args()
+    if args.plot_only:
+        plot(json.loads(Path(args.plot_only).read_text()), Path(args.plot_only).with_suffix(".png"))
+        return
     torch.set_num_threads(1)
 
     results: dict[str, dict[int, list]] = {"etp_rl": {}, "plain": {}}
@@ -182,7 +186,7 @@ def main() -> None:
     for name, runs in results.items():
         if runs:
             finals = [c[-1][1] for c in runs.values()]
-            first500 = [next((st for st, r in c if r >= 500), None) for c in runs.values()]
+            first500 = [next((st for st, r in c[1:] if r >= 500), None) for c in runs.values()]
             at50k = [float(np.interp(5e4, *zip(*c))) for c in runs.values()]  # greedy return at 5e4 env steps
             summary["final"][name] = {"mean": float(np.mean(finals)), "per_seed": finals, "steps_to_500": first500,
                                       "return_at_5e4_steps": at50k}
@@ -191,28 +195,39 @@ def main() -> None:
                   f"first env-step count with greedy 500: {first500}; wall {timing[name]:.0f} s")
     print("load average", os.getloadavg())
     out.with_suffix(".json").write_text(json.dumps(summary, indent=1))
+    plot(summary, out.with_suffix(".png"))
 
+
+def plot(summary: dict, path: Path) -> None:
+    """Faint line per seed, bold mean over seeds on a common env-step grid (up to the shortest run)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    args = summary["args"]
     fig, ax = plt.subplots(figsize=(7, 4))
+    labels = {"etp_rl": f"etp-rl GRPOLoss + GroupRollout ({args['aggregation']})", "plain": "plain-torch GRPO yardstick"}
     for name, color in (("etp_rl", "tab:blue"), ("plain", "tab:orange")):
-        for i, c in enumerate(results[name].values()):
+        runs = list(summary["curves"].get(name, {}).values())
+        if not runs:
+            continue
+        for c in runs:
             st, r = zip(*c)
-            label = {"etp_rl": f"etp-rl GRPOLoss + GroupRollout ({args.aggregation})",
-                     "plain": "plain-torch GRPO yardstick"}[name] if i == 0 else None
-            ax.plot(st, r, color=color, alpha=0.8, marker="o", ms=3, label=label)
+            ax.plot(st, r, color=color, alpha=0.2, lw=1)
+        grid = np.linspace(0, min(c[-1][0] for c in runs), 60)
+        mean = np.mean([np.interp(grid, *zip(*c)) for c in runs], axis=0)
+        ax.plot(grid, mean, color=color, lw=2.5, label=f"{labels[name]}, mean of {len(runs)} seeds")
     ax.axhline(500, color="gray", ls=":", lw=1)
+    ax.axvline(5e4, color="gray", ls="--", lw=0.8)
     ax.set_xlabel("training env steps")
     ax.set_ylabel("greedy return (8 fixed starts)")
-    ax.set_title(f"CartPole-v1, critic-free GRPO: G={args.group_size}, {args.num_groups} groups/iter, "
-                 f"mu={args.epochs}, beta={args.beta}, seeds {args.seeds}", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.set_title(f"CartPole-v1, critic-free GRPO: G={args['group_size']}, {args['num_groups']} groups/iter, "
+                 f"mu={args['epochs']}, beta={args['beta']}, lr={args['lr']}", fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(out.with_suffix(".png"), dpi=110)
-    print("wrote", out.with_suffix(".png"), out.with_suffix(".json"))
+    fig.savefig(path, dpi=110)
+    print("wrote", path)
 
 
 if __name__ == "__main__":

@@ -98,7 +98,7 @@ def test_gym_serial_env_seeded_alike_per_group():
     start = data["observation"][:, 0]
     assert torch.equal(start[0], start[1]) and torch.equal(start[2], start[3]) and torch.equal(start[4], start[5])
     assert not torch.equal(start[0], start[2])
-    assert "action_log_prob" in data.keys() and data["collector", "mask"][:, 0].all()
+    assert "action_log_prob" in data and data["collector", "mask"][:, 0].all()
     again = group_rollout(env, actor, torch.tensor([0, 1, 2]), group_size=2, max_steps=30, seed=123)
     assert torch.equal(again["observation"][:, 0], start)  # same ids + seed -> same starts
     greedy = group_rollout(env, actor, torch.tensor([3, 4, 5]), group_size=2, max_steps=30,

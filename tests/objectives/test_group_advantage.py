@@ -72,7 +72,7 @@ def test_module_padded_layout_broadcasts_per_trajectory():
     td = _padded_batch()
     before = td.clone()
     out = GroupAdvantage()(td)
-    assert (td == before).all() and "advantage" not in td.keys()  # input untouched
+    assert (td == before).all() and "advantage" not in td  # input untouched
     adv = out["advantage"]
     assert adv.shape == (4, 3, 1)
     # returns: 3, 2 | 2, 2 -> group 7: +-1, group 8: all equal -> 0

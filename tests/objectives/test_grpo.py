@@ -7,14 +7,6 @@ import itertools
 
 import pytest
 import torch
-from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
-from torchrl.modules import ProbabilisticActor, TruncatedNormal
-from torchrl.objectives import ClipPPOLoss
-
-from etp_rl.objectives import GRPOLoss
-
 from _objectives_common import (
     check_td_steady,
     make_categorical_actor,
@@ -23,6 +15,13 @@ from _objectives_common import (
     make_padded_data,
     plain_grpo_loss,
 )
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import ProbabilisticActor, TruncatedNormal
+from torchrl.objectives import ClipPPOLoss
+
+from etp_rl.objectives import GRPOLoss
 
 
 def _total(out: TensorDict) -> torch.Tensor:
@@ -88,7 +87,7 @@ def test_step_mean_equals_torchrl_clip_ppo_objective():
     torch.testing.assert_close(ours["loss_objective"], ppo["loss_objective"])
     torch.testing.assert_close(ours["clip_fraction"], ppo["clip_fraction"])
     torch.testing.assert_close(ours["ESS"], ppo["ESS"])
-    assert "loss_kl_to_ref" not in ours.keys() and ours.keys() >= {"entropy", "mean_ratio"}
+    assert "loss_kl_to_ref" not in ours and ours.keys() >= {"entropy", "mean_ratio"}
 
 
 def test_update_epochs_move_ratio_and_engage_clipping():
@@ -202,7 +201,7 @@ def test_schedulable_buffers_and_disabled_kl():
     assert loss.clip_epsilon == pytest.approx((0.1, 0.3))
     no_kl = GRPOLoss(actor, kl_to_ref_coeff=None)
     assert no_kl.ref_actor_network_params is None
-    assert "loss_kl_to_ref" not in no_kl(make_padded_data(actor)).keys()
+    assert "loss_kl_to_ref" not in no_kl(make_padded_data(actor))
     with pytest.raises(ValueError, match="not both"):
         GRPOLoss(actor, clip_epsilon=(0.1, 0.2), clip_epsilon_high=0.3)
 

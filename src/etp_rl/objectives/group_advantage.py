@@ -52,7 +52,7 @@ from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import Transform
 
-__all__ = ["GroupAdvantageOutput", "group_advantage", "GroupAdvantage", "GroupAdvantageTransform"]
+__all__ = ["GroupAdvantage", "GroupAdvantageOutput", "GroupAdvantageTransform", "group_advantage"]
 
 logger = logging.getLogger(__name__)
 
