@@ -72,6 +72,8 @@ class EnvConfig:
     """World backend: house | r2r_graph (real R2R on the MP3D graphs)."""
     world: str = "house_default"
     """House world folder under envs/ (house backend)."""
+    dataset: str = "r2r"
+    """House episode style: r2r (R2R-CE-like) | rxr (RxR-CE-like guide episodes)."""
     split: str = "train"
     num_envs: int = 8
     """B, slots of the batched env (a multiple of group_size)."""

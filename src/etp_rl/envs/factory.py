@@ -51,11 +51,17 @@ def make_sim_settings(cfg: EnvConfig) -> SimSettings:
 
 
 def _house_world(cfg: EnvConfig, batch_size: int, split: str) -> World:
-    from etp_rl.sim.house import HouseSim, load_house_episodes  # noqa: PLC0415  (backend chosen at run time)
+    """HouseSim + the world's generated episode files ``envs/<world>/<dataset>/<split>/...json.gz`` (+ GT)."""
+    from etp_rl.data.vlnce_files import load_split  # noqa: PLC0415
+    from etp_rl.sim.house import HouseSim  # noqa: PLC0415  (backend chosen at run time)
 
-    sim = HouseSim(batch_size, world=cfg.world, settings=make_sim_settings(cfg))
-    episodes, gt = load_house_episodes(cfg.world, split)
-    return sim, episodes, gt
+    sim = HouseSim(cfg.world, batch_size, make_sim_settings(cfg))
+    root = sim.world.root / cfg.dataset
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no {cfg.dataset!r} episodes for house world {cfg.world!r}; generate them "
+                                "with the house world's episode generator (sim/house/generate.py)")
+    ef = load_split(root, split, role="guide" if cfg.dataset == "rxr" else None)
+    return sim, ef.episodes, ef.gt
 
 
 WORLDS: dict[str, Callable[[EnvConfig, int, str], World]] = {"house": _house_world}
