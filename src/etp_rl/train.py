@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 __all__ = ["main", "run_stage"]
 
 
-STAGE_MODULES = {"pretrain": "pretrain", "sft": "sft", "rft": "rft", "eval": "evaluate"}
+STAGE_MODULES = {"pretrain": "pretrain", "sft": "sft", "rft": "rft", "eval": "evaluate", "pipeline": "pipeline"}
 
 
 class StageNotBuiltError(RuntimeError):

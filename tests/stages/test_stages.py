@@ -116,6 +116,17 @@ def test_eval_resumes_without_redoing_episodes(tmp_path, monkeypatch):
     assert info["split"] == "val_unseen" and info["resumed_from"] == 3
 
 
+def test_pipeline_chains_the_stages_and_tabulates(tmp_path):
+    cfg = box_cfg("pipeline", tmp_path, "pretrain.num_steps=4", "pretrain.num_collect_episodes=8",
+                  "pretrain.val_samples=4", "pretrain.val_every=4", "sft.num_iters=2", "sft.num_envs=4",
+                  "sft.eval_every=2", "sft.eval_episodes=4", "rft.num_iters=1", "rft.group_size=2",
+                  "rft.num_groups=2", "rft.eval_episodes=4", "pipeline.eval_episodes=4")
+    table = run_stage(cfg)
+    assert set(table) == {"pretrain", "sft", "rft"} and all(t["num_episodes"] == 4 for t in table.values())
+    assert load_checkpoint(tmp_path / "sft" / "checkpoints" / "best.pt")["stage"] == "sft"
+    assert "rft (val_unseen)" in (tmp_path / "results.md").read_text()
+
+
 def test_unbuilt_or_bad_stage_inputs_fail_clearly(tmp_path):
     with pytest.raises(ValueError, match="init_from"):
         run_stage(box_cfg("eval", tmp_path, "eval.policy=planner"))

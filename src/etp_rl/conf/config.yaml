@@ -1,6 +1,6 @@
 # Root config. Groups mirror code layers (STYLE §6). Typed schemas live in etp_rl.config.
 defaults:
-  - stage: pretrain
+  - stage: pipeline
   - env: house
   - model: tiny
   - pretrain: default
@@ -9,9 +9,14 @@ defaults:
   - eval: default
   - _self_
 
+pipeline:
+  stages: [pretrain, sft, rft]  # stage=pipeline runs these in order, each from the previous checkpoint
+  eval_episodes: 100  # episodes of eval.split each stage's checkpoint is evaluated on (-1: all)
+
 seed: 0  # global seed: torch, numpy, python and the env's episode schedule
 init_from: null  # checkpoint file or run directory of the previous stage (null: from scratch / none)
 resume: false  # continue this run directory's latest checkpoint
+num_threads: null  # torch intra-op threads; null = torch's default. Use 1 when other jobs share the cores
 hydra:
   run:
     dir: runs/${stage.name}/${now:%Y-%m-%d_%H-%M-%S}

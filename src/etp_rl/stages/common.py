@@ -67,6 +67,8 @@ def start_run(cfg: DictConfig) -> RunContext:
     """Join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's, or ``cfg.run_dir``) and
     write the resolved config before step 1 (rank 0)."""
     rank, world = init_distributed()
+    if cfg.get("num_threads"):
+        torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,108 @@
+"""The paper's Table I on the embedded house world: pretrain-only, DAgger SFT, GRPO RFT on val_unseen, over seeds,
+plus the GRPO ablations and the shuffled-instruction control.
+
+For each seed: ``stage=pipeline`` (pretrain -> sft -> rft, each best checkpoint evaluated on val_unseen), then the
+ablations as RFT runs from the same SFT checkpoint (no sample dropout, no frozen dropout, temperature 0.5... see
+``ABLATIONS``), each evaluated on val_unseen, and the final GRPO agent evaluated with shuffled instructions
+(each episode gets another episode's instruction). Seeds run in parallel subprocesses (``--workers``).
+
+    python benchmarks/results_table.py --seeds 0 1 2 --workers 2 --out runs/results_table -- <common overrides>
+
+Writes ``<out>/table.md`` (mean ± std over seeds) and ``<out>/results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ABLATIONS = {
+    "GRPO, no sample dropout": ["rft.dropout_in_sampling=false"],
+    "GRPO, no frozen dropout": ["rft.dropout_in_frozen=false"],
+    "GRPO, temperature 1.5": ["rft.temperature=1.5"],
+    "GRPO, mu = 2": ["rft.update_epochs=2"],
+}
+KEYS = (("NE", "distance_to_goal"), ("OSR", "oracle_success"), ("SR", "success"), ("SPL", "spl"),
+        ("nDTW", "ndtw"), ("SDTW", "sdtw"))
+
+
+def _train(args: list[str], log: Path) -> None:
+    cmd = [sys.executable, "-m", "etp_rl.train", *args]
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as f:
+        f.write(" ".join(cmd) + "\n")
+        f.flush()
+        r = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
+    if r.returncode:
+        raise RuntimeError(f"failed ({r.returncode}): {' '.join(cmd)}; see {log}")
+
+
+def _eval(d: Path, ckpt: Path, common: list[str], seed: int, *extra: str) -> dict:
+    if not (d / "metrics.json").exists():
+        _train(["stage=eval", f"init_from={ckpt}", f"seed={seed}", f"hydra.run.dir={d}", *common, *extra],
+               d / "log.txt")
+    return json.loads((d / "metrics.json").read_text())
+
+
+def run_seed(seed: int, out: Path, common: list[str], ablations: bool) -> dict[str, dict]:
+    t0 = time.time()
+    d = out / f"seed{seed}"
+    if not (d / "results.json").exists():
+        _train(["stage=pipeline", f"seed={seed}", f"hydra.run.dir={d}", *common], d / "log.txt")
+    res = json.loads((d / "results.json").read_text())
+    rows = {"pretrain-only": res["pretrain"], "DAgger SFT": res["sft"], "GRPO RFT": res["rft"]}
+    rows["GRPO RFT, shuffled instructions"] = _eval(d / "eval_rft_shuffled", d / "rft", common, seed,
+                                                    "eval.shuffle_instructions=true")
+    if ablations:
+        for name, ov in ABLATIONS.items():
+            a = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", ""))
+            if not (a / "checkpoints" / "best.pt").exists():
+                _train(["stage=rft", f"init_from={d / 'sft'}", f"seed={seed}", f"hydra.run.dir={a}", *common, *ov],
+                       a / "log.txt")
+            rows[name] = _eval(a / "eval", a, common, seed)
+    print(f"seed {seed} done in {time.time() - t0:.0f} s", flush=True)
+    return rows
+
+
+def table(per_seed: dict[int, dict[str, dict]]) -> str:
+    names = list(next(iter(per_seed.values())))
+    head = "| val_unseen | " + " | ".join(k for k, _ in KEYS) + " | seeds |\n" + "|---" * (len(KEYS) + 2) + "|\n"
+    lines = []
+    for n in names:
+        cells = []
+        for _, m in KEYS:
+            vals = [per_seed[s][n][m] for s in per_seed if n in per_seed[s]]
+            sd = statistics.pstdev(vals) if len(vals) > 1 else 0.0
+            cells.append(f"{statistics.fmean(vals):.3f} ± {sd:.3f}")
+        lines.append(f"| {n} | " + " | ".join(cells) + f" | {len(per_seed)} |")
+    return head + "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="runs/results_table")
+    ap.add_argument("--no-ablations", action="store_true")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run (after --)")
+    a = ap.parse_args()
+    out = Path(a.out)
+    common = ["num_threads=1", *a.overrides]
+    with ThreadPoolExecutor(a.workers) as pool:
+        futs = {s: pool.submit(run_seed, s, out, common, not a.no_ablations) for s in a.seeds}
+        per_seed = {s: f.result() for s, f in futs.items()}
+    md = table(per_seed)
+    (out / "table.md").write_text(md)
+    (out / "results.json").write_text(json.dumps(per_seed, indent=2))
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
