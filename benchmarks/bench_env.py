@@ -1,0 +1,187 @@
+"""TopoNavEnv benchmarks: trivial policies on a split, and env speed (steps/s, time split, collectors, memory).
+
+    python benchmarks/bench_env.py policies --split val_unseen --num-envs 16
+    python benchmarks/bench_env.py speed --num-envs 8 32 --steps 30
+    python benchmarks/bench_env.py collectors --num-envs 8 --frames 512
+
+High-level steps/s counts agent decisions (B x batched env steps) per wall second. Torch runs one thread
+(the machine's 2 cores are shared; multi-threaded small ops stall there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import torch
+
+torch.set_num_threads(1)
+
+from etp_rl.envs import make_env  # noqa: E402
+from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, POS_FTS  # noqa: E402
+
+
+def policy_fn(name: str, seed: int = 0):
+    gen = torch.Generator().manual_seed(seed)
+
+    def expert(td):
+        return td.set("action", td[EXPERT_ACTION].clone())
+
+    def stop(td):
+        return td.set("action", torch.zeros(td.batch_size, dtype=torch.long))
+
+    def random(td):
+        return td.set("action", torch.multinomial(td[ACTION_MASK].float(), 1, generator=gen).squeeze(-1))
+
+    def forward(td):  # the legal ghost most straight ahead (max cos heading); STOP only when nothing else is legal
+        m = td[ACTION_MASK].clone()
+        ghosts = m.clone()
+        ghosts[:, 0] = False
+        score = td[POS_FTS][..., 1].masked_fill(~ghosts, -10.0)
+        a = score.argmax(-1)
+        return td.set("action", torch.where(ghosts.any(-1), a, 0))
+
+    return {"expert": expert, "stop": stop, "random": random, "forward": forward}[name]
+
+
+def play_split(env, policy, max_iters: int = 100000) -> list[dict[str, float]]:
+    """Every episode of a sequential env exactly once; per-episode metrics."""
+    td = env.reset()
+    res: dict[int, dict[str, float]] = {}
+    for _ in range(max_iters):
+        out, td = env.step_and_maybe_reset(policy(td))
+        done = out["next", "done"].squeeze(-1) & (out["dataset_index"] >= 0)
+        for r in done.nonzero().flatten().tolist():
+            res[int(out["dataset_index"][r])] = {k: float(v[r]) for k, v in out["next", "metrics"].items()}
+        if env.exhausted and not bool((td["dataset_index"] >= 0).any()):
+            break
+    return list(res.values())
+
+
+def mean(rs, k):
+    return sum(r[k] for r in rs) / max(len(rs), 1)
+
+
+def cmd_policies(a) -> None:
+    rows = {}
+    for name in a.policies:
+        env = make_env({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo})
+        t = time.perf_counter()
+        rs = play_split(env, policy_fn(name))
+        dt = time.perf_counter() - t
+        rows[name] = {m: round(mean(rs, m), 3) for m in ("success", "spl", "oracle_success", "distance_to_goal",
+                                                         "path_length", "num_steps", "ndtw")}
+        rows[name]["episodes"] = len(rs)
+        rows[name]["seconds"] = round(dt, 1)
+        print(name, json.dumps(rows[name]), flush=True)
+    print("| policy | SR | SPL | OSR | NE (m) | TL (m) | steps | nDTW | episodes |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n, r in rows.items():
+        print(f"| {n} | {r['success']:.2f} | {r['spl']:.2f} | {r['oracle_success']:.2f} | {r['distance_to_goal']:.2f} | "
+              f"{r['path_length']:.2f} | {r['num_steps']:.1f} | {r['ndtw']:.2f} | {r['episodes']} |")
+
+
+def time_env(env, steps: int, policy) -> tuple[float, dict[str, float], int]:
+    td = env.reset()
+    for _ in range(3):  # warm-up
+        _, td = env.step_and_maybe_reset(policy(td))
+    for k in env.timings:
+        env.timings[k] = 0.0
+    t = time.perf_counter()
+    for _ in range(steps):
+        out, td = env.step_and_maybe_reset(policy(td))
+    dt = time.perf_counter() - t
+    return dt, dict(env.timings), out.bytes()
+
+
+def cmd_speed(a) -> None:
+    print(f"load average: {os.getloadavg()}")
+    for enc in a.encoders:
+        for B in a.num_envs:
+            env = make_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc}})
+            dt, tm, nbytes = time_env(env, a.steps, policy_fn("random"))
+            sps = a.steps * B / dt
+            other = dt - sum(tm.values())
+            split = ", ".join(f"{k} {v / dt:.0%}" for k, v in tm.items() if v > 0) + f", other {other / dt:.0%}"
+            print(f"| {enc} | B={B} | {sps:.0f} steps/s | {split} | step td {nbytes / 2**20:.1f} MiB |", flush=True)
+
+
+def cmd_collectors(a) -> None:
+    from tensordict.nn import TensorDictModule
+    from torch import nn
+    from torchrl.collectors import Collector
+    from torchrl.weight_update import SharedMemWeightSyncScheme
+
+    class Rand(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.unused = nn.Linear(1, 1)
+
+        def forward(self, mask):
+            return torch.multinomial(mask.reshape(-1, mask.shape[-1]).float(), 1).reshape(mask.shape[:-1])
+
+    print(f"load average: {os.getloadavg()}")
+    B, frames = a.num_envs[0], a.frames
+    pol = TensorDictModule(Rand(), in_keys=["action_mask"], out_keys=["action"])
+    cfg = {"split": a.split, "num_envs": B}
+    # bare loop
+    env = make_env(cfg)
+    td = env.reset()
+    t = time.perf_counter()
+    for _ in range(frames // B):
+        _, td = env.step_and_maybe_reset(pol(td))
+    bare = time.perf_counter() - t
+    # env.rollout
+    t = time.perf_counter()
+    env.rollout(frames // B, pol, break_when_any_done=False)
+    ro = time.perf_counter() - t
+    # single-process collector
+    c = Collector(lambda: make_env(cfg), pol, frames_per_batch=frames, total_frames=2 * frames,
+                  auto_register_policy_transforms=False)
+    it = iter(c)
+    next(it)  # warm-up batch
+    t = time.perf_counter()
+    next(it)
+    col = time.perf_counter() - t
+    c.shutdown()
+    print(f"bare loop {frames / bare:.0f} steps/s, env.rollout {frames / ro:.0f}, Collector {frames / col:.0f} "
+          f"(collector/bare time ratio {col / bare:.2f})", flush=True)
+    # 2 workers vs 1 (each worker B envs, same frames per worker)
+    res = {}
+    for w in (1, 2):
+        fns = [make_env] * w
+        kw = [{"cfg": cfg, "worker_id": i, "num_workers": w} for i in range(w)]
+        c = Collector(fns, pol, num_collectors=w, sync=True, frames_per_batch=frames * w, total_frames=3 * frames * w,
+                      create_env_kwargs=kw, auto_register_policy_transforms=False,
+                      weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
+        it = iter(c)
+        next(it)
+        t = time.perf_counter()
+        next(it)
+        next(it)
+        res[w] = 2 * frames * w / (time.perf_counter() - t)
+        c.shutdown()
+        print(f"{w} worker(s): {res[w]:.0f} steps/s", flush=True)
+    print(f"2 workers / 1 worker: {res[2] / res[1]:.2f}x")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mode", choices=["policies", "speed", "collectors"])
+    p.add_argument("--split", default="val_unseen")
+    p.add_argument("--num-envs", type=int, nargs="+", default=[16])
+    p.add_argument("--steps", type=int, default=30)
+    p.add_argument("--frames", type=int, default=256)
+    p.add_argument("--back-algo", default="control")
+    p.add_argument("--policies", nargs="+", default=["expert", "stop", "random", "forward"])
+    p.add_argument("--encoders", nargs="+", default=["fast", "efficientnet_lite0"])
+    a = p.parse_args()
+    if a.mode == "policies":
+        a.num_envs = a.num_envs[0]
+    {"policies": cmd_policies, "speed": cmd_speed, "collectors": cmd_collectors}[a.mode](a)
+
+
+if __name__ == "__main__":
+    main()
