@@ -7,6 +7,7 @@ each repetition (the machine is shared; medians are reported):
 - ``ppo``: ``ClipPPOLoss(actor, critic_network=None, entropy_coeff=0)`` (computes the entropy, as ours does);
 - ``grpo_nokl``: ``GRPOLoss(actor, kl_to_ref_coeff=None, aggregation="step_mean")`` — the same work;
 - ``grpo_k3``: ``GRPOLoss(actor, aggregation="step_mean")`` — plus the frozen-reference forward and k3 KL;
+- ``grpo_k3_stored``: the same with ``ref_log_prob`` already in the batch (no reference forward);
 - ``grpo_default``: ``GRPOLoss(actor)`` on the ``[N, T]`` layout (k3, step_then_time);
 - ``grpo_exact``: ``GRPOLoss(actor, kl_estimator="exact", aggregation="step_mean")``.
 
@@ -64,6 +65,7 @@ def main() -> None:
         "ppo": ClipPPOLoss(actor, critic_network=None, entropy_coeff=0.0),
         "grpo_nokl": GRPOLoss(actor, kl_to_ref_coeff=None, aggregation="step_mean"),
         "grpo_k3": GRPOLoss(actor, aggregation="step_mean"),
+        "grpo_k3_stored": GRPOLoss(actor, aggregation="step_mean"),
         "grpo_default": GRPOLoss(actor),
         "grpo_exact": GRPOLoss(actor, kl_estimator="exact", aggregation="step_mean"),
     }
@@ -72,6 +74,10 @@ def main() -> None:
         padded = make_batch(actor, n)
         flat = padded.reshape(-1)
         data = {name: (padded if name == "grpo_default" else flat) for name in losses}
+        stored = flat.clone()
+        with torch.no_grad():  # reference log-probs written at collection time: no reference forward in the loss
+            stored["ref_log_prob"] = actor.get_dist(stored).log_prob(stored["action"])
+        data["grpo_k3_stored"] = stored
         times: dict[str, list[float]] = {name: [] for name in losses}
         for rep in range(args.reps + 5):
             order = list(losses)
