@@ -8,7 +8,7 @@ from etp_rl.sim.house.generator import _assemble
 from etp_rl.sim.house.layout import Door, HouseObject, Room, _cut_door, _wall_boxes, _wall_pieces
 
 
-def box_room(w: float = 6.0, d: float = 4.0, objects: tuple = ()) -> "House":  # noqa: F821
+def box_room(w: float = 6.0, d: float = 4.0, objects: tuple = ()) -> House:  # noqa: F821
     """One room [0,w] x [0,d]; wall inner faces at 0.05 and w-0.05 / d-0.05."""
     rooms = [Room(0, "living room", (0.0, 0.0, w, d))]
     pieces = _wall_pieces(rooms, w, d)
@@ -18,7 +18,7 @@ def box_room(w: float = 6.0, d: float = 4.0, objects: tuple = ()) -> "House":  #
     return _assemble("test/box", 1, (w, d), rooms, [], objs, walls, lintels)
 
 
-def two_rooms(door: bool = True) -> "House":  # noqa: F821
+def two_rooms(door: bool = True) -> House:  # noqa: F821
     """Rooms [0,3]x[0,4] (kitchen) and [3,6]x[0,4] (bedroom), a 1 m door in x = 3 centred at z = 1 if ``door``."""
     rooms = [Room(0, "kitchen", (0.0, 0.0, 3.0, 4.0)), Room(1, "bedroom", (3.0, 0.0, 6.0, 4.0))]
     pieces = _wall_pieces(rooms, 6.0, 4.0)
@@ -32,4 +32,4 @@ def two_rooms(door: bool = True) -> "House":  # noqa: F821
     return _assemble("test/two", 2, (6.0, 4.0), rooms, doors, [], walls, lintels)
 
 
-__all__ = ["box_room", "two_rooms", "np", "_cut_door"]
+__all__ = ["_cut_door", "box_room", "np", "two_rooms"]

@@ -16,7 +16,6 @@ from etp_rl.data.vlnce_files import load_split
 from etp_rl.paths import envs_root
 from etp_rl.sim.base import STOP
 from etp_rl.sim.house import HouseSim
-from etp_rl.sim.house.describe import describe_path
 from etp_rl.sim.house.episodes import draw_r2r, draw_rxr, follow_paths, make_episodes
 from etp_rl.sim.house.generate import generate_world, tokenize
 

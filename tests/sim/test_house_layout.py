@@ -63,5 +63,16 @@ def test_pictures(tmp_path):
     assert p.stat().st_size > 10_000 and q.stat().st_size > 0
 
 
+def test_docstring_examples_run():
+    import doctest
+
+    import etp_rl.data.speakers.concise as concise
+    import etp_rl.sim.house.house_sim as house_sim
+
+    for mod in (house_sim, concise):
+        res = doctest.testmod(mod)
+        assert res.attempted > 0 and res.failed == 0, mod.__name__
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -24,7 +24,7 @@ def _rects(house, k=1):
 
 def _step(house, pos, yaw, act, **kw):
     r, v = _rects(house, len(pos))
-    args = dict(forward_step_m=0.25, turn_angle_deg=15.0, radius=0.1, allow_sliding=True) | kw
+    args = {"forward_step_m": 0.25, "turn_angle_deg": 15.0, "radius": 0.1, "allow_sliding": True} | kw
     return step_motion(r, v, torch.tensor(pos, dtype=torch.float32), torch.tensor(yaw, dtype=torch.float32),
                        torch.tensor(act), **args)
 

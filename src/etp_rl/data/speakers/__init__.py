@@ -9,12 +9,12 @@ from .rxr_like import RxRLikeSpeaker
 
 __all__ = [
     "ConciseSpeaker",
-    "LandmarkMention",
-    "PathDescription",
-    "PathSegment",
-    "turn_class",
-    "RxRLikeSpeaker",
     "HallucinatingSpeaker",
     "HallucinationConfig",
     "Hallucinations",
+    "LandmarkMention",
+    "PathDescription",
+    "PathSegment",
+    "RxRLikeSpeaker",
+    "turn_class",
 ]

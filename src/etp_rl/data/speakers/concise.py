@@ -15,7 +15,7 @@ import numpy as np
 
 from .description import LandmarkMention, PathDescription, PathSegment
 
-__all__ = ["ConciseSpeaker", "OBJECT_WORDS", "ROOM_WORDS"]
+__all__ = ["OBJECT_WORDS", "ROOM_WORDS", "ConciseSpeaker"]
 
 # catalog category -> words an R2R annotator would use
 OBJECT_WORDS: dict[str, tuple[str, ...]] = {
@@ -62,7 +62,7 @@ class ConciseSpeaker:
     def speak(self, desc: PathDescription, rng: np.random.Generator | None = None) -> str:
         """One instruction for ``desc``."""
         rng = rng if rng is not None else np.random.default_rng(self.seed)
-        pick = lambda xs: xs[int(rng.integers(len(xs)))]  # noqa: E731
+        pick = lambda xs: xs[int(rng.integers(len(xs)))]
         segs = list(desc.segments)
         if not segs:
             raise ValueError("ConciseSpeaker: the path description has no segments")
@@ -89,7 +89,7 @@ class ConciseSpeaker:
         for i, seg in enumerate(middle):
             last = i == len(middle) - 1
             clause = _enter(seg, pick)
-            if (not last and rng.random() < 0.5) or (last and rng.random() < 0.2):
+            if (not last and rng.random() < 0.35) or (last and rng.random() < 0.2):
                 lm = _landmark(seg, pick, used, exclude=desc.stop_landmark)
                 if lm:
                     clause += f" {pick(['past', 'past', 'passing'])} the {lm}"

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from ..annotate.records import ViewpointTruth
 
-__all__ = ["LandmarkMention", "PathSegment", "PathDescription", "turn_class"]
+__all__ = ["LandmarkMention", "PathDescription", "PathSegment", "turn_class"]
 
 Vec3 = tuple[float, float, float]
 

@@ -11,14 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "ROOM_TYPES",
-    "COLOURS",
-    "RoomStyle",
-    "ROOM_STYLES",
-    "FurnitureSpec",
-    "FURNITURE",
     "CATEGORIES",
+    "COLOURS",
+    "FURNITURE",
+    "ROOM_STYLES",
+    "ROOM_TYPES",
     "WALL_HEIGHT_M",
+    "FurnitureSpec",
+    "RoomStyle",
 ]
 
 WALL_HEIGHT_M = 2.5

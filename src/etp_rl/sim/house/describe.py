@@ -18,7 +18,7 @@ from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.render import visible_objects
 from etp_rl.sim.house.scene import SceneTensors, stack_scenes
 
-__all__ = ["describe_path", "densify", "heading_of", "LANDMARK_WEIGHT"]
+__all__ = ["LANDMARK_WEIGHT", "densify", "describe_path", "heading_of"]
 
 _STEP = 0.25
 _COLS = 16  # columns per view for visibility (5.6 deg each)

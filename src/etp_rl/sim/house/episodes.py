@@ -22,8 +22,15 @@ from etp_rl.sim.house.describe import describe_path, heading_of
 from etp_rl.sim.house.house_sim import HouseAssets, HouseSim
 from etp_rl.sim.house.motion import step_motion
 
-__all__ = ["EpisodeDraft", "draw_r2r", "draw_rxr", "reference_points", "follow_paths", "make_episodes",
-           "yaw_to_quat"]
+__all__ = [
+    "EpisodeDraft",
+    "draw_r2r",
+    "draw_rxr",
+    "follow_paths",
+    "make_episodes",
+    "reference_points",
+    "yaw_to_quat",
+]
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +126,7 @@ def draw_r2r(sim: HouseSim, scene_id: str, rng: np.random.Generator, min_m: floa
 
 
 def draw_rxr(sim: HouseSim, scene_id: str, rng: np.random.Generator, min_m: float = 8.0, max_m: float = 30.0,
-             tries: int = 30) -> EpisodeDraft | None:
+             tries: int = 80) -> EpisodeDraft | None:
     """An RxR-style episode: start -> a point in another room -> goal, at least 20% longer than the shortest path."""
     a = sim.assets(scene_id)
     geo = a.geodesic(sim.settings.agent_radius_m)

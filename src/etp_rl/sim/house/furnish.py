@@ -12,7 +12,7 @@ import numpy as np
 from etp_rl.sim.house.catalog import COLOURS, FURNITURE, FurnitureSpec
 from etp_rl.sim.house.layout import WALL_HALF_THICKNESS_M, Door, HouseObject, Room
 
-__all__ = ["furnish_room", "WINDOW_RGB", "MIRROR_RGB"]
+__all__ = ["MIRROR_RGB", "WINDOW_RGB", "furnish_room"]
 
 WINDOW_RGB = (176, 206, 236)
 MIRROR_RGB = (190, 200, 208)

@@ -31,7 +31,7 @@ from etp_rl.sim.house.house_sim import HouseSim
 from etp_rl.sim.house.topdown import save_panorama_strip, save_topdown
 from etp_rl.sim.house.world import SPLITS, load_world
 
-__all__ = ["main", "generate_world", "episode_stats", "build_vocab", "tokenize"]
+__all__ = ["build_vocab", "episode_stats", "generate_world", "main", "tokenize"]
 
 log = logging.getLogger(__name__)
 STYLES = {"r2r": (SimSettings(), 0), "rxr": (SimSettings(turn_angle_deg=30.0, agent_radius_m=0.18,

@@ -21,7 +21,7 @@ from etp_rl.sim.house.layout import (
 )
 from etp_rl.sim.house.occupancy import occupancy_grid
 
-__all__ = ["generate_house", "build_house", "CONNECT_RADIUS_M"]
+__all__ = ["CONNECT_RADIUS_M", "build_house", "generate_house"]
 
 log = logging.getLogger(__name__)
 CONNECT_RADIUS_M = 0.18  # every room must be reachable for the larger (RxR-CE) agent

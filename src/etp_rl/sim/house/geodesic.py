@@ -21,6 +21,10 @@ from etp_rl.sim.house.occupancy import OccupancyGrid
 __all__ = ["GeodesicGrid"]
 
 _MOVES = [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2)]
+# one LRU of distance fields shared by every GeodesicGrid: (grid id, goal cell) -> (float32 dist, int32 pred);
+# ~0.3 MB per field at 5 cm cells, so 512 fields stay under ~160 MB however many houses are open
+FIELD_CACHE_SIZE = 512
+_FIELDS: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
 
 class GeodesicGrid:
@@ -29,10 +33,11 @@ class GeodesicGrid:
     Args:
         grid: the house's occupancy grid.
         radius: agent radius in metres.
-        cache_size: distance fields kept (LRU, per goal cell).
+
+    Distance fields are cached per goal cell in a module-wide LRU (``FIELD_CACHE_SIZE`` fields in all).
     """
 
-    def __init__(self, grid: OccupancyGrid, radius: float, cache_size: int = 256) -> None:
+    def __init__(self, grid: OccupancyGrid, radius: float) -> None:
         self.grid = grid
         self.radius = float(radius)
         self.free = grid.free(radius)
@@ -63,13 +68,11 @@ class GeodesicGrid:
             rows += [a, b]
             cols += [b, a]
             w += [np.full(a.shape, length), np.full(a.shape, length)]
-        self.graph = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+        self.graph = csr_matrix((np.concatenate(w).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
                                 shape=(nx * nz, nx * nz))
         # nearest free cell of every cell (to snap points that sit in a blocked cell)
         _, (ni, nj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
         self._snap = (ni * nz + nj).reshape(-1)
-        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._cache_size = cache_size
 
     # ------------------------------------------------------------------ cells
     def cell_index(self, xz: np.ndarray) -> np.ndarray:
@@ -80,15 +83,20 @@ class GeodesicGrid:
     def field(self, goal_xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance field [nx*nz] (inf unreachable) and predecessors from the cell of ``goal_xz`` [2]."""
         g = int(self.cell_index(np.asarray(goal_xz, np.float64).reshape(1, 2))[0])
-        if g in self._cache:
-            self._cache.move_to_end(g)
-            return self._cache[g]
+        key = (id(self), g)
+        if key in _FIELDS:
+            _FIELDS.move_to_end(key)
+            return _FIELDS[key]
         d, pred = dijkstra(self.graph, directed=False, indices=g, return_predecessors=True)
         d[~self.free.reshape(-1)] = np.inf
-        self._cache[g] = (d, pred)
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
-        return d, pred
+        _FIELDS[key] = out = (d.astype(np.float32), pred.astype(np.int32))
+        while len(_FIELDS) > FIELD_CACHE_SIZE:
+            _FIELDS.popitem(last=False)
+        return out
+
+    def __del__(self) -> None:
+        for key in [k for k in _FIELDS if k[0] == id(self)]:
+            _FIELDS.pop(key, None)
 
     def distance(self, points_xz: np.ndarray, goal_xz: np.ndarray) -> np.ndarray:
         """Geodesic distance [N] from ``points_xz`` [N,2] to ``goal_xz`` [2] (inf where unreachable).
@@ -101,7 +109,7 @@ class GeodesicGrid:
         d, _ = self.field(goal)
         c = self.cell_index(pts)
         gc = int(self.cell_index(goal[None])[0])
-        out = d[c].copy()
+        out = d[c].astype(np.float64)
         same = c == gc
         out[same] = np.hypot(pts[same, 0] - goal[0], pts[same, 1] - goal[1])
         return out

@@ -18,7 +18,7 @@ from etp_rl.sim.house.render import render_panorama
 from etp_rl.sim.house.scene import SceneBatch, SceneTensors, scene_tensors, stack_scenes
 from etp_rl.sim.house.world import World, load_world, parse_scene_id
 
-__all__ = ["HouseSim", "HouseAssets", "HEATMAP_ANGLES", "HEATMAP_DISTANCES"]
+__all__ = ["HEATMAP_ANGLES", "HEATMAP_DISTANCES", "HouseAssets", "HouseSim"]
 
 log = logging.getLogger(__name__)
 

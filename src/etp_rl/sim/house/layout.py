@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from etp_rl.sim.house.catalog import COLOURS, FURNITURE, WALL_HEIGHT_M, FurnitureSpec
+from etp_rl.sim.house.catalog import WALL_HEIGHT_M
 
-__all__ = ["Room", "Door", "HouseObject", "House", "generate_house", "WALL_HALF_THICKNESS_M", "LINTEL_Y0_M"]
+__all__ = ["LINTEL_Y0_M", "WALL_HALF_THICKNESS_M", "Door", "House", "HouseObject", "Room", "generate_house"]
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import torch
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 from etp_rl.sim.house.occupancy import clearance_torch
 
-__all__ = ["step_motion", "forward_vectors"]
+__all__ = ["forward_vectors", "step_motion"]
 
 _SUB_M = 0.01
 

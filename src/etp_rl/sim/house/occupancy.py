@@ -15,7 +15,7 @@ import torch
 
 from etp_rl.sim.house.layout import House
 
-__all__ = ["obstacle_rects", "clearance_np", "clearance_torch", "OccupancyGrid", "occupancy_grid"]
+__all__ = ["OccupancyGrid", "clearance_np", "clearance_torch", "obstacle_rects", "occupancy_grid"]
 
 
 def obstacle_rects(house: House) -> np.ndarray:

@@ -26,7 +26,7 @@ from etp_rl.sim.house.catalog import WALL_HEIGHT_M
 from etp_rl.sim.house.scene import SceneBatch
 from etp_rl.sim.house.textures import WALL_NA, WALL_NY, WALL_PERIOD_M, wall_table
 
-__all__ = ["cast_columns", "render_panorama", "visible_objects", "ColumnHits"]
+__all__ = ["ColumnHits", "cast_columns", "render_panorama", "visible_objects"]
 
 _INF = float("inf")
 _NS = 16  # shade levels of the pre-shaded wall table
@@ -121,6 +121,24 @@ def _flat_gather(t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return t.reshape(1, -1).gather(1, idx.reshape(1, -1)).reshape(idx.shape)
 
 
+def _background(yc, sfc, sw, base, wall_tab, floor_tab, fox, foz, dx, dz, frow, ceil_row, hc: float, texel: float,
+                fzn: int, fl: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-pixel wall / floor / ceiling colour and depth [N,H] of N columns (see ``_fill``)."""
+    N, H = sw.shape[0], yc.shape[0]
+    K, R = dx.shape
+    ky = WALL_NY / WALL_HEIGHT_M
+    yrow = torch.addcmul(torch.full((1,), hc * ky), yc * ky, sw)  # [N,H] wall texture row of each pixel
+    in_wall = (yrow >= 0) & (yrow < WALL_NY)
+    depth = torch.where(in_wall, sw, sfc)
+    colour = _flat_gather(wall_tab, yrow.long().clamp_(0, WALL_NY - 1).add_(base))
+    # floor points beyond the wall are clamped to it, so every index stays inside the floor texture
+    sf = torch.minimum((sfc[fl:] / texel)[None], (sw / texel).reshape(K, R, 1))
+    fi = torch.addcmul(fox, dx[..., None], sf).long()
+    fj = torch.addcmul(foz, dz[..., None], sf).long()
+    bg = torch.cat([ceil_row.expand(N, fl), _flat_gather(floor_tab, fi * fzn + fj + frow).reshape(N, -1)], dim=1)
+    return torch.where(in_wall, colour, bg), depth
+
+
 def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Packed colour [N,H] int32 and z-depth [N,H] of the K x R columns of ``hits``."""
     K, R = hits.dx.shape
@@ -130,12 +148,8 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     inv_yc = 1.0 / yc
     sfc = torch.where(yc < 0, -hc * inv_yc, (Hw - hc) * inv_yc)  # floor / ceiling z-depth per row
     fl = int((yc >= 0).sum())  # rows [0, fl) look up (ceiling), [fl, H) down (floor)
-    # ---- walls: one per column; heights are kept in wall-texture rows (NY rows over the wall height)
+    # ---- per-column wall material (room type of the side facing the camera, position along the wall, shade)
     sw = hits.s_wall.reshape(N, 1)
-    ky = WALL_NY / Hw
-    yrow = torch.addcmul(torch.full((1,), hc * ky), yc * ky, sw)  # [N,H] wall texture row of each pixel
-    in_wall = (yrow >= 0) & (yrow < WALL_NY)
-    depth = torch.where(in_wall, sw, sfc)
     ox, oz = pos[:, 0:1].float(), pos[:, 2:3].float()
     hx = ox + hits.s_wall * hits.dx
     hz = oz + hits.s_wall * hits.dz
@@ -153,22 +167,16 @@ def _fill(scene: SceneBatch, pos: torch.Tensor, hits: ColumnHits, H: int, hc: fl
     lvl = ((wshade - _SHADE_LO) * ((_NS - 1) / (_SHADE_HI - _SHADE_LO))).round().long().clamp_(0, _NS - 1)
     T = int(_shaded_wall_table().numel() // (_NS * WALL_NA * WALL_NY))
     base = (((lvl * T + rtype) * WALL_NA + aidx) * WALL_NY).reshape(N, 1)
-    colour = _flat_gather(_shaded_wall_table(), yrow.long().clamp_(0, WALL_NY - 1).add_(base))
-    # ---- floor rows: one gather from the house's floor texture (points beyond the wall are clamped to it, so
-    # every index stays inside the texture); ceiling rows: a shaded constant
+    # ---- per-pixel background: wall span, else floor (texture) or ceiling
     tex = scene.floor
     fxn, fzn = tex.shape[1], tex.shape[2]
-    sf = torch.minimum((sfc[fl:] / scene.floor_texel)[None], (hits.s_wall / scene.floor_texel).reshape(K, R, 1))
     fox = ((ox - scene.floor_origin[:, 0:1]) / scene.floor_texel)[..., None]  # [K,1,1]
     foz = ((oz - scene.floor_origin[:, 1:2]) / scene.floor_texel)[..., None]
-    fi = torch.addcmul(fox, hits.dx[..., None], sf).long()
-    fj = torch.addcmul(foz, hits.dz[..., None], sf).long()
     frow = (scene.scene_row * (fxn * fzn))[:, None, None]
-    bg = torch.empty((N, H), dtype=torch.int32)
-    bg[:, :fl] = _shade_packed(torch.full((fl,), (236 << 16) | (236 << 8) | 232, dtype=torch.int32),
-                               0.97 / (1.0 + 0.045 * sfc[:fl]))
-    bg[:, fl:] = _flat_gather(tex, fi.mul_(fzn).add_(fj).add_(frow)).reshape(N, -1)
-    colour = torch.where(in_wall, colour, bg, out=bg)
+    ceil_row = _shade_packed(torch.full((fl,), (236 << 16) | (236 << 8) | 232, dtype=torch.int32),
+                             0.97 / (1.0 + 0.045 * sfc[:fl]))
+    colour, depth = _background(yc, sfc, sw, base, _shaded_wall_table(), tex.reshape(-1), fox, foz,
+                                hits.dx, hits.dz, frow, ceil_row, hc, scene.floor_texel, fzn, fl)
     # ---- partial boxes, far to near, only on the columns that have them
     for li in reversed(range(hits.layer_s_in.shape[-1])):
         s_in = hits.layer_s_in[..., li].reshape(N)

@@ -12,7 +12,7 @@ from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.occupancy import OccupancyGrid, obstacle_rects
 from etp_rl.sim.house.textures import FLOOR_TEXEL_M, bake_floor, pack_rgb
 
-__all__ = ["SceneTensors", "SceneBatch", "scene_tensors", "stack_scenes"]
+__all__ = ["SceneBatch", "SceneTensors", "scene_tensors", "stack_scenes"]
 
 _FAR = 1.0e6
 
@@ -96,7 +96,7 @@ class SceneBatch:
     floor_texel: float
     n_wall_slots: int
 
-    def index(self, idx: torch.Tensor) -> "SceneBatch":
+    def index(self, idx: torch.Tensor) -> SceneBatch:
         """The sub-batch of rows ``idx`` [K] (the per-house rasters are shared, not copied)."""
         shared = ("room_grid", "floor")
         return SceneBatch(*(getattr(self, f)[idx] if isinstance(getattr(self, f), torch.Tensor) and f not in shared

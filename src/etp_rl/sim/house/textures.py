@@ -14,7 +14,7 @@ import torch
 from etp_rl.sim.house.catalog import ROOM_STYLES, ROOM_TYPES, WALL_HEIGHT_M
 from etp_rl.sim.house.layout import House
 
-__all__ = ["pack_rgb", "bake_floor", "wall_table", "FLOOR_TEXEL_M", "WALL_PERIOD_M", "WALL_NA", "WALL_NY"]
+__all__ = ["FLOOR_TEXEL_M", "WALL_NA", "WALL_NY", "WALL_PERIOD_M", "bake_floor", "pack_rgb", "wall_table"]
 
 FLOOR_TEXEL_M = 0.025
 WALL_PERIOD_M = 0.6

@@ -12,7 +12,7 @@ import numpy as np
 from etp_rl.sim.house.catalog import ROOM_STYLES
 from etp_rl.sim.house.layout import House
 
-__all__ = ["draw_house", "save_topdown", "save_panorama_strip"]
+__all__ = ["draw_house", "save_panorama_strip", "save_topdown"]
 
 
 def draw_house(ax, house: House, label_objects: bool = True) -> None:
@@ -39,7 +39,7 @@ def draw_house(ax, house: House, label_objects: bool = True) -> None:
     for r in house.rooms:
         cx, cz = r.centre
         ax.text(cx, cz - 0.35, r.type, fontsize=7, ha="center", va="center", weight="bold", zorder=6,
-                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
     W, D = house.size
     ax.set_xlim(-0.3, W + 0.3)
     ax.set_ylim(D + 0.3, -0.3)
@@ -55,9 +55,9 @@ def save_topdown(path: str | Path, house: House, trajectory: np.ndarray | None =
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     import textwrap
+
+    import matplotlib.pyplot as plt
 
     W, D = house.size
     fw, fh = max(4.0, 0.55 * W), max(3.2, 0.55 * D) + 0.4

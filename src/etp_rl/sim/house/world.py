@@ -18,7 +18,7 @@ from etp_rl.paths import envs_root
 from etp_rl.sim.house.generator import generate_house
 from etp_rl.sim.house.layout import House
 
-__all__ = ["World", "load_world", "parse_scene_id", "SPLITS"]
+__all__ = ["SPLITS", "World", "load_world", "parse_scene_id"]
 
 log = logging.getLogger(__name__)
 SPLITS = ("train", "val_seen", "val_unseen")
