@@ -71,6 +71,21 @@ def test_random_walk_never_penetrates():
     assert torch.equal(sim.collision_count, total) and total.sum() > 0
 
 
+def test_partial_reset_keeps_other_agents():
+    sim = HouseSim("house_default", batch_size=2)
+    a, b = sim.world.scene_ids("train")[:2]
+    sim.reset([a, a], torch.cat([sim.sample_navigable_points(a, 2, seed=0)]), torch.zeros(2))
+    for _ in range(40):
+        sim.step(torch.arange(2), torch.ones(2, dtype=torch.long))
+    pos1, count1 = sim.positions[1].clone(), sim.collision_count[1].item()
+    p = sim.sample_navigable_points(b, 1, seed=5)
+    sim.reset_agents(torch.tensor([0]), [b], p, torch.zeros(1))
+    assert sim.scene_ids == [b, a] and torch.equal(sim.positions[0], p[0]) and sim.collision_count[0] == 0
+    assert torch.equal(sim.positions[1], pos1) and sim.collision_count[1].item() == count1
+    with pytest.raises(ValueError, match="outside free space"):
+        sim.reset_agents(torch.tensor([1]), [a], torch.tensor([[-3.0, 0.0, -3.0]]), torch.zeros(1))
+
+
 def test_bad_input_errors():
     with pytest.raises(ValueError, match="unknown house world"):
         HouseSim("no_such_world")

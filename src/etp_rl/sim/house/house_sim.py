@@ -109,13 +109,39 @@ class HouseSim(Simulator):
                 yaws.shape != (self.batch_size,):
             raise ValueError(f"reset needs {self.batch_size} scene ids, positions [{self.batch_size},3] and yaws "
                              f"[{self.batch_size}]; got {len(scene_ids)}, {tuple(positions.shape)}, {tuple(yaws.shape)}")
-        for b, (sid, p) in enumerate(zip(scene_ids, positions)):
+        if self._scene_ids is None:
+            self._scene_ids = [""] * self.batch_size
+        self.reset_agents(torch.arange(self.batch_size), scene_ids, positions, yaws)
+
+    def reset_agents(self, idx: torch.Tensor, scene_ids: list[str], positions: torch.Tensor,
+                     yaws: torch.Tensor) -> None:
+        """Partial reset: place agents ``idx`` [K] in ``scene_ids`` [K] at ``positions`` [K,3] / ``yaws`` [K],
+        zeroing only their collision counters (the others keep their scene, pose and counter).
+
+        Starts are checked: a position outside the free space of its scene raises ``ValueError``.
+        """
+        if self._scene_ids is None:
+            raise RuntimeError("HouseSim.reset(scene_ids, positions, yaws) must place all agents first")
+        idx = torch.as_tensor(idx).reshape(-1).long()
+        if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= self.batch_size):
+            raise IndexError(f"agent ids must be in [0, {self.batch_size}), got {idx.tolist()}")
+        scene_ids = list(scene_ids)
+        positions = torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3)
+        yaws = torch.as_tensor(yaws, dtype=torch.float32).reshape(-1)
+        if not (len(scene_ids) == positions.shape[0] == yaws.shape[0] == idx.shape[0]):
+            raise ValueError(f"reset_agents: {idx.shape[0]} agents need as many scene ids, positions and yaws; got "
+                             f"{len(scene_ids)}, {positions.shape[0]}, {yaws.shape[0]}")
+        for b, sid, p in zip(idx.tolist(), scene_ids, positions):
             self._check_free(sid, p, f"reset: agent {b}")
-        self._scene_ids = scene_ids
-        self._batch = stack_scenes([self.assets(s).tensors for s in scene_ids])
-        self._pos = positions.clone()
-        self._yaw = torch.remainder(yaws, 2 * math.pi)
-        self.collision_count.zero_()
+        new = list(self._scene_ids)
+        for b, sid in zip(idx.tolist(), scene_ids):
+            new[b] = sid
+        if self._batch is None or new != self._scene_ids:
+            self._batch = stack_scenes([self.assets(s).tensors for s in new])
+        self._scene_ids = new
+        self._pos[idx] = positions
+        self._yaw[idx] = torch.remainder(yaws, 2 * math.pi)
+        self.collision_count[idx] = 0
 
     def teleport(self, idx: torch.Tensor, positions: torch.Tensor, yaws: torch.Tensor) -> None:
         idx = self._idx(idx)
