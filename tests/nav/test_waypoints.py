@@ -91,5 +91,25 @@ def test_depth_predictor_candidates_are_reachable_in_box():
     assert inside[c.mask].all()
 
 
+def test_learned_predictor_roundtrip_and_candidates(tmp_path):
+    from etp_rl.nav.waypoints.learned import LearnedWaypointPredictor, WaypointNet, depth_input
+
+    torch.manual_seed(0)
+    net = WaypointNet(hidden=8)
+    path = tmp_path / "wp.pt"
+    torch.save({"state_dict": net.state_dict(), "net_kwargs": {"rows": 8, "cols": 10, "hidden": 8}}, path)
+    pred = LearnedWaypointPredictor.load(path)
+    sim = BoxSim(2, SimSettings(image_size=32))
+    sim.reset(["box_10_8"] * 2, torch.tensor([[5.0, 0, -4], [2.0, 0, -2]]), torch.zeros(2))
+    views = render_panorama(sim, torch.arange(2))
+    x = depth_input(views.depth, 10.0)
+    assert x.shape == (2, 8, 120)
+    assert torch.allclose(pred.net(x), net(x))
+    c = pred(sim, torch.arange(2), views)
+    assert c.mask.shape == (2, 5) and (c.distance[c.mask] >= 0.5).all()
+    with pytest.raises(FileNotFoundError, match="train_waypoints"):
+        LearnedWaypointPredictor.load(tmp_path / "missing.pt")
+
+
 if __name__ == "__main__":
     pytest.main([__file__])
