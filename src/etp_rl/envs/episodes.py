@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 
@@ -66,6 +66,17 @@ class EpisodeSet:
 
     def __len__(self) -> int:
         return len(self.episodes)
+
+    def subset(self, index: Sequence[int]) -> EpisodeSet:
+        """The episodes at ``index`` (in that order), every tensor and list field indexed alike."""
+        idx = torch.as_tensor(list(index), dtype=torch.long)
+        if idx.numel() == 0:
+            raise ValueError("EpisodeSet.subset: empty index")
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v[idx] if isinstance(v, torch.Tensor) else [v[i] for i in idx.tolist()]
+        return type(self)(**out)
 
     @classmethod
     def build(

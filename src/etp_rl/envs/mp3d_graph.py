@@ -159,9 +159,11 @@ def make_r2r_graph_env(
 
 
 
-def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None
-                                   ) -> TopoNavEnv:
-    """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here)."""
+def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None,
+                                   episodes: EpisodeSet | None = None) -> TopoNavEnv:
+    """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here).
+
+    ``episodes`` replaces the split's episodes (e.g. a subset from :func:`subset_episode_set`)."""
     from etp_rl.nav.expert import Expert
 
     g, r = cfg.graph, cfg.reward
@@ -170,7 +172,7 @@ def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int 
     rkw = ({"success_distance": r.success_distance, "dist_scale": r.dist_scale,
             "dist_clip": tuple(r.dist_clip) if r.dist_clip is not None else None} if r.name in ("r2r", "rxr") else {})
     return make_r2r_graph_env(
-        cfg.split, cfg.num_envs, source=g.source, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
+        cfg.split, cfg.num_envs, source=g.source, episodes=episodes, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
         max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m, waypoint_dropout=g.waypoint_dropout,
         dims=dims, max_steps=cfg.max_steps, limit=g.limit, schedule=cfg.schedule, group_size=cfg.group_size,
         worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed, back_algo=cfg.back_algo,

@@ -101,6 +101,9 @@ def build_env(
     ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses).
     """
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
+    if c.name == "r2r_graph":  # real R2R on the MP3D graphs: episodes come tensorised from the graph loader
+        return _build_graph_env(c, subset=subset, seed=seed, episode_filter=episode_filter,
+                                max_episodes=max_episodes, worker_id=worker_id, num_workers=num_workers)
     if c.name not in WORLDS:
         raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")
     sim, world_episodes, gt = WORLDS[c.name](c, num_envs, split)
@@ -116,6 +119,22 @@ def build_env(
     if not eps:
         raise ValueError(f"no episodes left in split {split!r} after subset={subset!r}")
     return make_env(c, sim=sim, episodes=eps, gt=gt, seed=seed, worker_id=worker_id, num_workers=num_workers)
+
+
+def _build_graph_env(c: Any, *, subset: str, seed: int, episode_filter, max_episodes: int, worker_id: int,
+                     num_workers: int) -> TopoNavEnv:
+    from etp_rl.envs.mp3d_graph import load_graph_split, make_r2r_graph_env_from_config  # noqa: PLC0415
+
+    eset, report = load_graph_split(c.split, source=c.graph.source, max_text_len=c.max_text_len, limit=c.graph.limit)
+    log.info("r2r_graph %s: %s", c.split, report.summary())
+    keep = [i for i, e in enumerate(eset.episodes) if subset_of(e.trajectory_id, subset)
+            and (episode_filter is None or episode_filter(e))]
+    if max_episodes > 0:
+        keep = keep[:max_episodes]
+    if not keep:
+        raise ValueError(f"no episodes left in r2r_graph split {c.split!r} after subset={subset!r}")
+    return make_r2r_graph_env_from_config(c, worker_id=worker_id, num_workers=num_workers, seed=seed,
+                                          episodes=eset.subset(keep))
 
 
 def build_planner(cfg: DictConfig, env: TopoNavEnv) -> ETPPlanner:
