@@ -19,8 +19,9 @@ import torch
 
 torch.set_num_threads(1)
 
-from etp_rl.envs import make_env  # noqa: E402
-from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, POS_FTS  # noqa: E402
+from etp_rl.envs import WORLDS, env_config, make_env  # noqa: E402
+from etp_rl.envs import CURRENT_NODE  # noqa: E402
+from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, GHOST_OBS, POS_FTS, RGB_FEATS  # noqa: E402
 
 
 def policy_fn(name: str, seed: int = 0):
@@ -35,10 +36,17 @@ def policy_fn(name: str, seed: int = 0):
     def random(td):
         return td.set("action", torch.multinomial(td[ACTION_MASK].float(), 1, generator=gen).squeeze(-1))
 
-    def forward(td):  # the legal ghost most straight ahead (max cos heading); STOP only when nothing else is legal
+    def forward(td):
+        """The legal ghost most straight ahead (max cos heading) among those seen from the current node (all
+        legal ghosts if none is); STOP only when nothing else is legal (or at the step limit)."""
         m = td[ACTION_MASK].clone()
         ghosts = m.clone()
         ghosts[:, 0] = False
+        nv = td[RGB_FEATS].shape[1]
+        seen = (td[GHOST_OBS][..., 0] == (td[CURRENT_NODE] - 1)[:, None, None]).any(-1)  # [B,Ng]
+        here = ghosts.clone()
+        here[:, 1 + nv:] &= seen
+        ghosts = torch.where(here.any(-1, keepdim=True), here, ghosts)
         score = td[POS_FTS][..., 1].masked_fill(~ghosts, -10.0)
         a = score.argmax(-1)
         return td.set("action", torch.where(ghosts.any(-1), a, 0))
@@ -67,7 +75,9 @@ def mean(rs, k):
 def cmd_policies(a) -> None:
     rows = {}
     for name in a.policies:
-        env = make_env({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo})
+        cfg = env_config({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo})
+        sim, eps, gt = WORLDS[cfg.name](cfg, cfg.num_envs, cfg.split)
+        env = make_env(cfg, sim=sim, episodes=eps[: a.max_episodes] if a.max_episodes > 0 else eps, gt=gt)
         t = time.perf_counter()
         rs = play_split(env, policy_fn(name))
         dt = time.perf_counter() - t
@@ -81,6 +91,31 @@ def cmd_policies(a) -> None:
     for n, r in rows.items():
         print(f"| {n} | {r['success']:.2f} | {r['spl']:.2f} | {r['oracle_success']:.2f} | {r['distance_to_goal']:.2f} | "
               f"{r['path_length']:.2f} | {r['num_steps']:.1f} | {r['ndtw']:.2f} | {r['episodes']} |")
+
+
+def sampled_env(cfg: dict, n: int = 64, seed: int = 0, **kw):
+    """make_env on ``n`` start/goal pairs sampled from the current houses of the split (independent of the
+    episode files, which the house generator may be rewriting)."""
+    import math
+
+    from etp_rl.data.episode import Goal, Instruction, VLNEpisode
+
+    c = env_config(cfg)
+    from etp_rl.envs.factory import make_sim_settings
+    from etp_rl.sim.house import HouseSim
+
+    sim = HouseSim(c.world, c.num_envs, make_sim_settings(c))
+    sids = sim.world.scene_ids(c.split)
+    eps = []
+    g = torch.Generator().manual_seed(seed)
+    for i in range(n):
+        sid = sids[i % len(sids)]
+        p = sim.sample_navigable_points(sid, 2, seed=seed * 7919 + i)
+        yaw = float(torch.rand(1, generator=g)) * 2 * math.pi
+        s, t = tuple(p[0].tolist()), tuple(p[1].tolist())
+        eps.append(VLNEpisode(i, i, sid, s, (0.0, math.sin(yaw / 2), 0.0, math.cos(yaw / 2)),
+                              Instruction("walk to the goal"), (Goal(t, 3.0),), (s, t)))
+    return make_env(c, sim=sim, episodes=eps, **kw)
 
 
 def time_env(env, steps: int, policy) -> tuple[float, dict[str, float], int]:
@@ -100,7 +135,7 @@ def cmd_speed(a) -> None:
     print(f"load average: {os.getloadavg()}")
     for enc in a.encoders:
         for B in a.num_envs:
-            env = make_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc}})
+            env = sampled_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc}})
             dt, tm, nbytes = time_env(env, a.steps, policy_fn("random"))
             sps = a.steps * B / dt
             other = dt - sum(tm.values())
@@ -108,26 +143,35 @@ def cmd_speed(a) -> None:
             print(f"| {enc} | B={B} | {sps:.0f} steps/s | {split} | step td {nbytes / 2**20:.1f} MiB |", flush=True)
 
 
+class Rand(torch.nn.Module):
+    """Uniform legal action (module level: workers unpickle it; one parameter for the weight sync)."""
+
+    def __init__(self):
+        super().__init__()
+        self.unused = torch.nn.Linear(1, 1)
+
+    def forward(self, mask):
+        return torch.multinomial(mask.reshape(-1, mask.shape[-1]).float(), 1).reshape(mask.shape[:-1])
+
+
 def cmd_collectors(a) -> None:
     from tensordict.nn import TensorDictModule
-    from torch import nn
     from torchrl.collectors import Collector
     from torchrl.weight_update import SharedMemWeightSyncScheme
-
-    class Rand(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.unused = nn.Linear(1, 1)
-
-        def forward(self, mask):
-            return torch.multinomial(mask.reshape(-1, mask.shape[-1]).float(), 1).reshape(mask.shape[:-1])
 
     print(f"load average: {os.getloadavg()}")
     B, frames = a.num_envs[0], a.frames
     pol = TensorDictModule(Rand(), in_keys=["action_mask"], out_keys=["action"])
     cfg = {"split": a.split, "num_envs": B}
-    # bare loop
-    env = make_env(cfg)
+    if not a.workers_only:
+        _bare_vs_collector(cfg, pol, B, frames)
+    _workers(cfg, pol, frames)
+
+
+def _bare_vs_collector(cfg, pol, B, frames) -> None:
+    from torchrl.collectors import Collector
+
+    env = sampled_env(cfg)
     td = env.reset()
     t = time.perf_counter()
     for _ in range(frames // B):
@@ -138,7 +182,7 @@ def cmd_collectors(a) -> None:
     env.rollout(frames // B, pol, break_when_any_done=False)
     ro = time.perf_counter() - t
     # single-process collector
-    c = Collector(lambda: make_env(cfg), pol, frames_per_batch=frames, total_frames=2 * frames,
+    c = Collector(lambda: sampled_env(cfg), pol, frames_per_batch=frames, total_frames=2 * frames,
                   auto_register_policy_transforms=False)
     it = iter(c)
     next(it)  # warm-up batch
@@ -148,10 +192,16 @@ def cmd_collectors(a) -> None:
     c.shutdown()
     print(f"bare loop {frames / bare:.0f} steps/s, env.rollout {frames / ro:.0f}, Collector {frames / col:.0f} "
           f"(collector/bare time ratio {col / bare:.2f})", flush=True)
-    # 2 workers vs 1 (each worker B envs, same frames per worker)
+
+
+def _workers(cfg, pol, frames) -> None:
+    """2 workers vs 1 (each worker B envs, same frames per worker)."""
+    from torchrl.collectors import Collector
+    from torchrl.weight_update import SharedMemWeightSyncScheme
+
     res = {}
     for w in (1, 2):
-        fns = [make_env] * w
+        fns = [sampled_env] * w
         kw = [{"cfg": cfg, "worker_id": i, "num_workers": w} for i in range(w)]
         c = Collector(fns, pol, num_collectors=w, sync=True, frames_per_batch=frames * w, total_frames=3 * frames * w,
                       create_env_kwargs=kw, auto_register_policy_transforms=False,
@@ -175,6 +225,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--frames", type=int, default=256)
     p.add_argument("--back-algo", default="control")
+    p.add_argument("--workers-only", action="store_true")
+    p.add_argument("--max-episodes", type=int, default=-1, help="first N episodes of the split (-1: all)")
     p.add_argument("--policies", nargs="+", default=["expert", "stop", "random", "forward"])
     p.add_argument("--encoders", nargs="+", default=["fast", "efficientnet_lite0"])
     a = p.parse_args()

@@ -183,6 +183,7 @@ class TopoNavEnv(EnvBase):
         self.finished = torch.ones(B, dtype=torch.bool)
         self._scene_ids: list[str] = [episodes.scene_ids[0]] * B
         self._obs: TensorDict | None = None
+        self._sim_placed = False
         self.timings: dict[str, float] = {k: 0.0 for k in
                                           ("render", "perception", "waypoints", "map", "controller", "expert",
                                            "metrics", "specs")}
@@ -257,13 +258,17 @@ class TopoNavEnv(EnvBase):
         self.ids[idx, 1] = torch.where(idle, -1, inst)
         self.ids[idx, 2] = torch.where(idle, -1, ep)
         self.ep_index[idx] = played
-        # the Simulator ABC resets all B agents: pass the other agents' current state unchanged
         for j, e in zip(idx.tolist(), played.tolist()):
             self._scene_ids[j] = E.scene_ids[e]
-        pos, yaw = self.sim.positions.clone(), self.sim.yaws.clone()
-        pos[idx], yaw[idx] = E.start_pos[played], E.start_yaw[played]
         t0 = time.perf_counter()
-        self.sim.reset(list(self._scene_ids), pos, yaw)
+        if self._sim_placed and hasattr(self.sim, "reset_agents"):  # optional partial reset of the backend
+            self.sim.reset_agents(idx, [self._scene_ids[j] for j in idx.tolist()], E.start_pos[played],
+                                  E.start_yaw[played])
+        else:  # the Simulator ABC resets all B agents: pass the other agents' current state unchanged
+            pos, yaw = self.sim.positions.clone(), self.sim.yaws.clone()
+            pos[idx], yaw[idx] = E.start_pos[played], E.start_yaw[played]
+            self.sim.reset(list(self._scene_ids), pos, yaw)
+            self._sim_placed = True
         self.timings["controller"] += time.perf_counter() - t0
         rows = torch.zeros(self.batch_size[0], dtype=torch.bool)
         rows[idx] = True
