@@ -104,6 +104,9 @@ def test_default_world_files(sim):
     unseen = set(sim.world.scene_ids("val_unseen"))
     ef = load_split(root / "r2r", "val_unseen")
     assert len(ef.episodes) > 100 and all(e.scene_id in unseen for e in ef.episodes)
+    stats = json.loads((root / "stats.json").read_text())["r2r/val_unseen"]  # long paths: a hard world
+    g = np.array([e.info["geodesic_distance"] for e in ef.episodes])
+    assert abs(g.mean() - stats["geodesic_mean_m"]) < 0.01 and g.mean() >= 10.0 and np.percentile(g, 5) >= 6.0
     tr = load_split(root / "r2r", "train")
     assert not {e.scene_id for e in tr.episodes} & unseen
     for e in ef.episodes[:: max(1, len(ef.episodes) // 8)]:  # goals reachable from the start

@@ -48,12 +48,29 @@ def test_world_splits_and_errors():
     assert tr == vs and not set(tr) & set(vu) and tr[0] == "house_default/h0000"
     assert len(tr) == w.manifest["splits"]["train"]["houses"]
     assert w.house(tr[3]) is w.house("h0003")
+    g = w.manifest["generator"]
+    for name in ("h0000", "h0003", w.scene_ids("val_unseen")[0]):  # the default world: big houses
+        h = w.house(name)
+        assert g["min_rooms"] <= len(h.rooms) <= g["max_rooms"] and g["min_rooms"] >= 8
+        assert h.size[0] >= 12.0 and sum(r.type == "bedroom" for r in h.rooms) >= 1
     with pytest.raises(ValueError, match="no split"):
         w.scene_ids("test")
     with pytest.raises(ValueError, match="unknown house world"):
         load_world("nope")
     with pytest.raises(ValueError, match="rooms per house"):
         generate_house("x", 1, min_rooms=2)
+    with pytest.raises(ValueError, match="rooms per house"):
+        generate_house("x", 1, max_rooms=14)
+    with pytest.raises(ValueError, match="room_len_m"):
+        generate_house("x", 1, room_len_m=(2.0, 3.0))
+
+
+@pytest.mark.parametrize("n", [12, 13])
+def test_big_houses_have_typed_look_alike_rooms(n):
+    h = generate_house("x", 77 + n, n, n, (3.0, 3.8))
+    types = [r.type for r in h.rooms]
+    assert len(types) == n and all(types) and types.count("bedroom") + types.count("bathroom") >= 3
+    assert h.size[0] >= 15.0
 
 
 def test_pictures(tmp_path):

@@ -99,8 +99,9 @@ def _cell_xz(a: HouseAssets, cells: np.ndarray) -> np.ndarray:
 
 
 def draw_r2r(sim: HouseSim, scene_id: str, rng: np.random.Generator, min_m: float = 5.0, max_m: float = 20.0,
-             tries: int = 20) -> EpisodeDraft | None:
-    """An R2R-style episode: a goal with clearance, a start at a sampled geodesic distance, the shortest path."""
+             tries: int = 20, mean_m: float = _R2R_MEAN, sd_m: float = _R2R_SD) -> EpisodeDraft | None:
+    """An R2R-style episode: a goal with clearance, a start at a geodesic distance drawn from
+    ``N(mean_m, sd_m)`` clipped to ``[min_m, max_m]`` (the nearest available one), the shortest path."""
     a = sim.assets(scene_id)
     geo = a.geodesic(sim.settings.agent_radius_m)
     cells = _main_cells(sim, scene_id, 0.45)
@@ -111,7 +112,7 @@ def draw_r2r(sim: HouseSim, scene_id: str, rng: np.random.Generator, min_m: floa
         ok = np.isfinite(dc) & (dc >= min_m) & (dc <= max_m)
         if not ok.any():
             continue
-        target = float(np.clip(rng.normal(_R2R_MEAN, _R2R_SD), min_m, max_m))
+        target = float(np.clip(rng.normal(mean_m, sd_m), min_m, max_m))
         cand = cells[ok]
         dd = dc[ok]
         near = np.nonzero(np.abs(dd - target) <= max(0.3, np.abs(dd - target).min() + 1e-6))[0]

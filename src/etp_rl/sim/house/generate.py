@@ -95,8 +95,9 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
                 if q == 0:
                     continue
                 rng = np.random.default_rng([seed, style_idx, split_idx, hi_])
+                kw = {k: float(spec[style][k]) for k in ("mean_m", "sd_m") if k in spec[style] and style == "r2r"}
                 draw = draw_r2r if style == "r2r" else draw_rxr
-                drafts = [d for d in (draw(sim, sid, rng, lo, hi) for _ in range(q)) if d is not None]
+                drafts = [d for d in (draw(sim, sid, rng, lo, hi, **kw) for _ in range(q)) if d is not None]
                 gts = follow_paths(sim, sid, drafts)
                 eps, gt, _ = make_episodes(sim, drafts, gts, speaker, rng, next_id, rxr_ids=style == "rxr")
                 next_id += len(eps)

@@ -70,10 +70,10 @@ def _doors(rng: np.random.Generator, rects: list, rooms: list[Room], pieces: lis
     return doors
 
 
-def build_house(house_id: str, seed: int, n_rooms: int) -> House:
-    """Build a house with exactly ``n_rooms`` rooms (4..11) from ``seed``."""
+def build_house(house_id: str, seed: int, n_rooms: int, room_len_m: tuple[float, float] = (2.7, 3.5)) -> House:
+    """Build a house with exactly ``n_rooms`` rooms (4..13) from ``seed``; ``room_len_m``: see ``layout._plan``."""
     rng = np.random.default_rng(seed)
-    rects, W, D, _ = _plan(rng, n_rooms)
+    rects, W, D, _ = _plan(rng, n_rooms, room_len_m)
     types = _assign_types(rng, rects)
     rooms = [Room(i, t, tuple(float(v) for v in r)) for i, ((_, r), t) in enumerate(zip(rects, types))]
     pieces = _wall_pieces(rooms, W, D)
@@ -100,12 +100,16 @@ def build_house(house_id: str, seed: int, n_rooms: int) -> House:
     return house
 
 
-def generate_house(house_id: str, seed: int, min_rooms: int = 4, max_rooms: int = 10) -> House:
-    """A house with a seeded number of rooms in ``[min_rooms, max_rooms]``."""
-    if not 4 <= min_rooms <= max_rooms <= 11:
-        raise ValueError(f"rooms per house must satisfy 4 <= min_rooms <= max_rooms <= 11, got {min_rooms}, {max_rooms}")
+def generate_house(house_id: str, seed: int, min_rooms: int = 4, max_rooms: int = 10,
+                   room_len_m: tuple[float, float] = (2.7, 3.5)) -> House:
+    """A house with a seeded number of rooms in ``[min_rooms, max_rooms]`` (4..13)."""
+    if not 4 <= min_rooms <= max_rooms <= 13:
+        raise ValueError(f"rooms per house must satisfy 4 <= min_rooms <= max_rooms <= 13, got {min_rooms}, {max_rooms}")
+    lo, hi = (float(v) for v in room_len_m)
+    if not 2.3 <= lo <= hi:
+        raise ValueError(f"room_len_m must satisfy 2.3 <= lo <= hi, got {room_len_m}")
     n = int(np.random.default_rng([seed, 7]).integers(min_rooms, max_rooms + 1))
-    return build_house(house_id, seed, n)
+    return build_house(house_id, seed, n, (lo, hi))
 
 
 def _assemble(house_id, seed, size, rooms, doors, objects, walls, lintels) -> House:

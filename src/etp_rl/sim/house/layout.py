@@ -128,8 +128,12 @@ def _split_length(rng: np.random.Generator, length: float, k: int, min_w: float)
     return cuts
 
 
-def _plan(rng: np.random.Generator, n_rooms: int) -> tuple[list[tuple[str, tuple]], float, float, dict]:
-    """Room rectangles with a role tag ("living", "dining", "hall", "front_n", "front_s", "back"), W, D, links."""
+def _plan(rng: np.random.Generator, n_rooms: int, room_len_m: tuple[float, float] = (2.7, 3.5)
+          ) -> tuple[list[tuple[str, tuple]], float, float, dict]:
+    """Room rectangles with a role tag ("living", "dining", "hall", "front_n", "front_s", "back"), W, D, links.
+
+    ``room_len_m``: the range of the mean room length along the hallway (the hallway is ``k`` times that).
+    """
     n_rest = n_rooms - 2
     dining = n_rooms >= 6 and rng.random() < 0.5
     n_rest -= int(dining)
@@ -145,7 +149,7 @@ def _plan(rng: np.random.Generator, n_rooms: int) -> tuple[list[tuple[str, tuple
     hw = rng.uniform(1.25, 1.7)
     xl = rng.uniform(3.8, 5.4)
     k = max(kn, ks, 1)
-    L = _q(k * rng.uniform(2.7, 3.5))
+    L = _q(k * rng.uniform(*room_len_m))
     dn, ds, hw, xl = _q(dn), _q(ds), _q(hw), _q(xl)
     W, D = round(_q(xl + L), 2), round(_q(dn + hw + ds), 2)
     rects: list[tuple[str, tuple]] = []
@@ -205,6 +209,7 @@ def _assign_types(rng: np.random.Generator, rects: list[tuple[str, tuple]]) -> l
         types[i] = "bathroom" if rng.random() < 0.6 else "closet"
     rest = [i for i in fronts if i != kitchen]
     pool = ["bedroom", "bathroom"] + list(rng.permutation(["bedroom", "office", "laundry room", "bedroom", "bathroom"]))
+    pool += list(rng.permutation(["bedroom", "office", "bathroom", "bedroom"]))  # big houses: look-alike rooms
     if "dining room" not in types:
         pool.insert(2, "dining room")
     chosen = pool[: len(rest)]
