@@ -71,16 +71,17 @@ def run_seed(seed: int, out: Path, common: list[str], ablations: bool) -> dict[s
 
 
 def table(per_seed: dict[int, dict[str, dict]]) -> str:
-    names = list(next(iter(per_seed.values())))
+    names = list(dict.fromkeys(n for rows in per_seed.values() for n in rows))
     head = "| val_unseen | " + " | ".join(k for k, _ in KEYS) + " | seeds |\n" + "|---" * (len(KEYS) + 2) + "|\n"
     lines = []
     for n in names:
         cells = []
+        seeds = [s for s in per_seed if n in per_seed[s]]
         for _, m in KEYS:
-            vals = [per_seed[s][n][m] for s in per_seed if n in per_seed[s]]
+            vals = [per_seed[s][n][m] for s in seeds]
             sd = statistics.pstdev(vals) if len(vals) > 1 else 0.0
             cells.append(f"{statistics.fmean(vals):.3f} ± {sd:.3f}")
-        lines.append(f"| {n} | " + " | ".join(cells) + f" | {len(per_seed)} |")
+        lines.append(f"| {n} | " + " | ".join(cells) + f" | {len(seeds)} |")
     return head + "\n".join(lines) + "\n"
 
 
@@ -89,13 +90,15 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="runs/results_table")
-    ap.add_argument("--no-ablations", action="store_true")
+    ap.add_argument("--ablation-seeds", type=int, nargs="*", default=None,
+                    help="seeds that also run the GRPO ablations (default: all seeds)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run (after --)")
     a = ap.parse_args()
     out = Path(a.out)
     common = ["num_threads=1", *a.overrides]
     with ThreadPoolExecutor(a.workers) as pool:
-        futs = {s: pool.submit(run_seed, s, out, common, not a.no_ablations) for s in a.seeds}
+        abl = set(a.seeds if a.ablation_seeds is None else a.ablation_seeds)
+        futs = {s: pool.submit(run_seed, s, out, common, s in abl) for s in a.seeds}
         per_seed = {s: f.result() for s, f in futs.items()}
     md = table(per_seed)
     (out / "table.md").write_text(md)
