@@ -18,7 +18,7 @@ import numpy as np
 
 from etp_rl.sim.house.catalog import WALL_HEIGHT_M
 
-__all__ = ["LINTEL_Y0_M", "WALL_HALF_THICKNESS_M", "Door", "House", "HouseObject", "Room", "generate_house"]
+__all__ = ["LINTEL_Y0_M", "WALL_HALF_THICKNESS_M", "Door", "House", "HouseObject", "Room"]
 
 log = logging.getLogger(__name__)
 
