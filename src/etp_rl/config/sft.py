@@ -23,6 +23,9 @@ class SFTConfig:
     """p is cut to 0 once <= this (reference 0.15)."""
     student_action: str = "sample"
     """sample (reference, T = 1) | argmax."""
+    num_collectors: int = 1
+    """Collector processes (``Collector(num_collectors=k)``); ``num_envs`` is split across them. Exact resume
+    (same result as an uninterrupted run) holds for 1; with k > 1 a resumed run restarts the workers' streams."""
     train_subset: str = "sft"
     """Part of the training episodes: sft (90 %) | rft (10 %) | all. The paper's 90/10 split."""
     eval_every: int = 50

@@ -9,6 +9,7 @@ checkpoint (SR + SPL, or nDTW + SDTW) is kept as ``checkpoints/best.pt``.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from typing import Any
@@ -16,6 +17,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig
 from torchrl.envs.utils import ExplorationType
+from torchrl.weight_update import SharedMemWeightSyncScheme
 from tqdm.auto import tqdm
 
 from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
@@ -57,9 +59,23 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if student not in ("sample", "argmax"):
         raise ValueError(f"sft.student_action must be 'sample' or 'argmax', got {student!r}")
     frames = num_envs * env.max_steps
+    k = int(s.num_collectors)
+    if k > 1:  # worker processes, each with its share of the slots and of the split
+        if num_envs % k:
+            raise ValueError(f"sft.num_envs={num_envs} (per rank) must be a multiple of sft.num_collectors={k}")
+        per = num_envs // k
+        make = functools.partial(build_env, cfg, split="train", num_envs=per, subset=s.train_subset,
+                                 schedule="shuffle", seed=int(cfg.seed))
+        source = [make] * k
+        kwargs = {"num_collectors": k, "sync": True, "cat_results": "stack",
+                  "create_env_kwargs": [{"worker_id": ctx.rank * k + w, "num_workers": ctx.world_size * k}
+                                        for w in range(k)],
+                  "weight_sync_schemes": {"policy": SharedMemWeightSyncScheme(atomic=True)}}
+    else:
+        source, kwargs = env, {}
     collector, mixer = make_dagger_collector(
-        env, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
-        exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC)
+        source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
+        exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
     start, best = 0, float("-inf")
     if ckpt is not None:  # exact resume: weights, optimiser, schedule, RNG and env stream
         optimizer.load_state_dict(ckpt["optimizer"])
@@ -99,6 +115,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
         scheduler.step()
+        if k > 1:
+            collector.update_policy_weights_()
         done = batch["next", "done"].squeeze(-1)
         row = {"iteration": it, "train/loss_bc": out["loss_bc"].item(), "train/expert_agreement": out["accuracy"].item(),
                "train/teacher_ratio": beta, "train/lr": scheduler.get_last_lr()[0],
