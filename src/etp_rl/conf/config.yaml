@@ -11,7 +11,7 @@ defaults:
 
 pipeline:
   stages: [pretrain, sft, rft]  # stage=pipeline runs these in order, each from the previous checkpoint
-  eval_episodes: 100  # episodes of eval.split each stage's checkpoint is evaluated on (-1: all)
+  eval_episodes: 50  # episodes of eval.split each stage's checkpoint is evaluated on (-1: all)
 
 seed: 0  # global seed: torch, numpy, python and the env's episode schedule
 init_from: null  # checkpoint file or run directory of the previous stage (null: from scratch / none)

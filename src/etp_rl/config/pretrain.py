@@ -25,8 +25,8 @@ class PretrainSource:
 
 @dataclass
 class PretrainConfig:
-    num_steps: int = 600
-    """Optimiser steps (reference 500,000 at batch 128 on 4 GPUs; ours is a short CPU job)."""
+    num_steps: int = 200
+    """Optimiser steps (reference 500,000 at batch 128 on 4 GPUs; the default is a short CPU job)."""
     batch_size: int = 32
     """Samples per step (reference 32 per GPU)."""
     sap_weight: float = 1.0
@@ -40,10 +40,11 @@ class PretrainConfig:
     val_split: str = "val_seen"
     """Checkpoint selection split (sum of SAP and MLM accuracy). NOT the reported split (reference used val_unseen)."""
     val_every: int = 100
-    val_samples: int = 512
+    val_samples: int = 40
+    """Episodes of ``val_split`` whose expert steps are scored."""
     optim: OptimConfig = field(
-        default_factory=lambda: OptimConfig(lr=1e-4, warmup_steps=60, decay="linear", max_grad_norm=5.0)
+        default_factory=lambda: OptimConfig(lr=5e-4, warmup_steps=20, decay="linear", max_grad_norm=5.0)
     )
-    """Reference: lr 5e-5, warm-up 20k of 500k steps, linear decay, clip 5.0."""
-    num_collect_episodes: int = 600
+    """Reference: lr 5e-5, warm-up 20k of 500k steps, linear decay, clip 5.0 (our tiny model, short budget: 5e-4)."""
+    num_collect_episodes: int = 200
     """Expert trajectories rendered once into the offline dataset (-1: the whole training split)."""

@@ -39,11 +39,11 @@ class AdvantageConfig:
 
 @dataclass
 class RFTConfig:
-    num_iters: int = 40
+    num_iters: int = 10
     """Iterations (reference 500 for R2R)."""
     group_size: int = 8
     """G: rollouts per episode (reference 8)."""
-    num_groups: int = 4
+    num_groups: int = 2
     """Groups per iteration (reference 32 = 8 envs x 4 GPUs)."""
     update_epochs: int = 1
     """μ, passes over each batch (reference 1; yaml said 4)."""
@@ -59,9 +59,9 @@ class RFTConfig:
     """sum over the G rollouts (reference) | mean."""
     train_subset: str = "rft"
     """The 10 % of training episodes disjoint from SFT's 90 %."""
-    eval_every: int = 10
+    eval_every: int = 5
     eval_split: str = "val_seen"
-    eval_episodes: int = 64
+    eval_episodes: int = 40
     select_metric: str = "sr+spl"
     loss: GRPOLossConfig = field(default_factory=GRPOLossConfig)
     advantage: AdvantageConfig = field(default_factory=AdvantageConfig)

@@ -11,13 +11,13 @@ __all__ = ["SFTConfig"]
 
 @dataclass
 class SFTConfig:
-    num_iters: int = 150
+    num_iters: int = 30
     """Iterations; each runs one rollout per env slot and one optimiser step (reference 30,000)."""
-    num_envs: int = 16
+    num_envs: int = 8
     """Episodes per iteration (reference 8 envs x 4 GPUs = 32)."""
     teacher_initial: float = 0.75
     """p0 of the teacher ratio p = p0^(floor(it/interval)+1)."""
-    teacher_decay_interval: int = 30
+    teacher_decay_interval: int = 8
     """Reference 2000 (R2R) / 5000 (RxR) iterations."""
     teacher_floor: float = 0.15
     """p is cut to 0 once <= this (reference 0.15)."""
@@ -28,13 +28,13 @@ class SFTConfig:
     (same result as an uninterrupted run) holds for 1; with k > 1 a resumed run restarts the workers' streams."""
     train_subset: str = "sft"
     """Part of the training episodes: sft (90 %) | rft (10 %) | all. The paper's 90/10 split."""
-    eval_every: int = 50
+    eval_every: int = 10
     eval_split: str = "val_seen"
     """Checkpoint selection split (reference swept val_unseen: not copied)."""
-    eval_episodes: int = 64
+    eval_episodes: int = 40
     select_metric: str = "sr+spl"
     """sr+spl (R2R-style) | ndtw+sdtw (RxR-style)."""
     optim: OptimConfig = field(
-        default_factory=lambda: OptimConfig(lr=1e-4, warmup_steps=10, decay="constant", min_lr_ratio=1.0)
+        default_factory=lambda: OptimConfig(lr=2e-4, warmup_steps=5, decay="constant", min_lr_ratio=1.0)
     )
-    """Reference R2R: lr 1e-5, warm-up 500, constant after warm-up, no clipping."""
+    """Reference R2R: lr 1e-5, warm-up 500, constant after warm-up, no clipping (tiny model here: 2e-4)."""

@@ -1,0 +1,43 @@
+"""Config key = constructor kwarg (STYLE §2/§6): rft.loss <-> GRPOLoss, rft.advantage <-> GroupAdvantage,
+env <-> TopoNavEnv knobs; and every default config composes."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+
+import pytest
+from hydra import compose, initialize_config_module
+
+import etp_rl.config  # noqa: F401
+from etp_rl.config import AdvantageConfig, GRPOLossConfig
+from etp_rl.objectives import GroupAdvantage, GRPOLoss
+
+
+def _kwargs(fn, skip=()):
+    sig = inspect.signature(fn)
+    return {n: p.default for n, p in sig.parameters.items()
+            if p.kind == p.KEYWORD_ONLY and n not in skip}
+
+
+@pytest.mark.parametrize("schema, cls, skip", [
+    (GRPOLossConfig, GRPOLoss.__init__, ()),
+    (AdvantageConfig, GroupAdvantage.__init__, ("group_size", "group_id_key", "returns_key", "reward_key",
+                                                 "advantage_key", "mask_key", "traj_ids_key")),
+])
+def test_schema_fields_equal_constructor_kwargs(schema, cls, skip):
+    fields = {f.name: f.default for f in dataclasses.fields(schema)}
+    assert fields == _kwargs(cls, skip)
+
+
+@pytest.mark.parametrize("overrides", [[], ["stage=rft", "rft=improved"], ["rft=reference"], ["model=paper"],
+                                       ["env=r2r_graph", "stage=sft"]])
+def test_configs_compose(overrides):
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        cfg = compose("config", overrides=overrides)
+    assert cfg.stage.name in ("pipeline", "rft", "sft")
+    assert set(cfg.rft.loss) == set(_kwargs(GRPOLoss.__init__))
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])
