@@ -50,24 +50,63 @@ def _eval(d: Path, ckpt: Path, common: list[str], seed: int, *extra: str) -> dic
     return json.loads((d / "metrics.json").read_text())
 
 
-def run_seed(seed: int, out: Path, common: list[str], ablations: bool) -> dict[str, dict]:
+def _ablation(d: Path, name: str, overrides: list[str], common: list[str], seed: int, eval_extra: list[str]) -> dict:
+    a = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", ""))
+    if not (a / "checkpoints" / "best.pt").exists():
+        _train(["stage=rft", f"init_from={d / 'sft'}", f"seed={seed}", f"hydra.run.dir={a}", *common, *overrides],
+               a / "log.txt")
+    return _eval(a / "eval", a, common, seed, *eval_extra)
+
+
+def run_seed(seed: int, out: Path, common: list[str], ablations: bool, eval_extra: list[str]) -> dict[str, dict]:
+    """The pipeline of one seed; its ablations start (in parallel) as soon as its SFT checkpoint is final."""
     t0 = time.time()
     d = out / f"seed{seed}"
-    if not (d / "results.json").exists():
-        _train(["stage=pipeline", f"seed={seed}", f"hydra.run.dir={d}", *common], d / "log.txt")
-    res = json.loads((d / "results.json").read_text())
-    rows = {"pretrain-only": res["pretrain"], "DAgger SFT": res["sft"], "GRPO RFT": res["rft"]}
-    rows["GRPO RFT, shuffled instructions"] = _eval(d / "eval_rft_shuffled", d / "rft", common, seed,
-                                                    "eval.shuffle_instructions=true")
-    if ablations:
-        for name, ov in ABLATIONS.items():
-            a = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", ""))
-            if not (a / "checkpoints" / "best.pt").exists():
-                _train(["stage=rft", f"init_from={d / 'sft'}", f"seed={seed}", f"hydra.run.dir={a}", *common, *ov],
-                       a / "log.txt")
-            rows[name] = _eval(a / "eval", a, common, seed)
+    abl_futs = {}
+    with ThreadPoolExecutor(len(ABLATIONS)) as pool:
+        if not (d / "results.json").exists():
+            cmd = [sys.executable, "-m", "etp_rl.train", "stage=pipeline", f"seed={seed}", f"hydra.run.dir={d}",
+                   *common]
+            d.mkdir(parents=True, exist_ok=True)
+            with open(d / "log.txt", "w") as f:
+                proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
+                while proc.poll() is None:
+                    if ablations and not abl_futs and (d / "rft").exists():  # SFT finished: its best.pt is final
+                        abl_futs = {n: pool.submit(_ablation, d, n, ov, common, seed, eval_extra)
+                                    for n, ov in ABLATIONS.items()}
+                    time.sleep(5)
+            if proc.returncode:
+                raise RuntimeError(f"pipeline of seed {seed} failed ({proc.returncode}); see {d / 'log.txt'}")
+        if ablations and not abl_futs:
+            abl_futs = {n: pool.submit(_ablation, d, n, ov, common, seed, eval_extra) for n, ov in ABLATIONS.items()}
+        res = json.loads((d / "results.json").read_text())
+        rows = {"pretrain-only": res["pretrain"], "DAgger SFT": res["sft"], "GRPO RFT": res["rft"]}
+        rows["GRPO RFT, shuffled instructions"] = _eval(d / "eval_rft_shuffled", d / "rft", common, seed,
+                                                        "eval.shuffle_instructions=true", *eval_extra)
+        for n, fut in abl_futs.items():
+            rows[n] = fut.result()
     print(f"seed {seed} done in {time.time() - t0:.0f} s", flush=True)
     return rows
+
+
+def collect(out: Path, seeds: list[int]) -> dict[int, dict[str, dict]]:
+    """Read the finished runs under ``out`` (rows whose files are missing are left out)."""
+    per_seed: dict[int, dict[str, dict]] = {}
+    for seed in seeds:
+        d = out / f"seed{seed}"
+        rows: dict[str, dict] = {}
+        for name, sub in (("pretrain-only", "eval_pretrain"), ("DAgger SFT", "eval_sft"), ("GRPO RFT", "eval_rft"),
+                          ("GRPO RFT, shuffled instructions", "eval_rft_shuffled")):
+            f = d / sub / "metrics.json"
+            if f.exists():
+                rows[name] = json.loads(f.read_text())
+        for name in ABLATIONS:
+            f = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", "")) / "eval" / "metrics.json"
+            if f.exists():
+                rows[name] = json.loads(f.read_text())
+        if rows:
+            per_seed[seed] = rows
+    return per_seed
 
 
 def table(per_seed: dict[int, dict[str, dict]]) -> str:
@@ -92,13 +131,21 @@ def main() -> int:
     ap.add_argument("--out", default="runs/results_table")
     ap.add_argument("--ablation-seeds", type=int, nargs="*", default=None,
                     help="seeds that also run the GRPO ablations (default: all seeds)")
+    ap.add_argument("--collect", action="store_true", help="only tabulate the finished runs under --out")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run (after --)")
     a = ap.parse_args()
     out = Path(a.out)
+    if a.collect:
+        md = table(collect(out, a.seeds))
+        (out / "table.md").write_text(md)
+        print(md)
+        return 0
     common = ["num_threads=1", *a.overrides]
     with ThreadPoolExecutor(a.workers) as pool:
         abl = set(a.seeds if a.ablation_seeds is None else a.ablation_seeds)
-        futs = {s: pool.submit(run_seed, s, out, common, s in abl) for s in a.seeds}
+        eval_extra = [o for o in a.overrides if o.startswith("pipeline.eval_episodes=")]
+        eval_extra = [f"eval.num_episodes={eval_extra[-1].split('=', 1)[1]}"] if eval_extra else []
+        futs = {s: pool.submit(run_seed, s, out, common, s in abl, eval_extra) for s in a.seeds}
         per_seed = {s: f.result() for s, f in futs.items()}
     md = table(per_seed)
     (out / "table.md").write_text(md)
