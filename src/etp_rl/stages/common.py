@@ -27,7 +27,7 @@ from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
-    "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "resume_or_init",
+    "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "restore_training_state", "resume_or_init",
 ]
 
 log = logging.getLogger(__name__)
@@ -237,6 +237,19 @@ def load_env_state(env: TopoNavEnv, state: dict[str, Any]) -> None:
     s._gen.set_state(state["sched_gen"])
     s._order, s._pos, s._counter = state["order"].clone(), state["pos"], state["counter"]
     s._slot_resets, s._group_draws = state["slot_resets"].clone(), dict(state["group_draws"])
+
+
+def restore_training_state(ckpt: dict[str, Any] | None, optimizer, scheduler, env: TopoNavEnv) -> tuple[int, float]:
+    """Restore optimiser, schedule, env stream and RNG from ``ckpt``; returns (next iteration, best score)."""
+    from etp_rl.runtime import set_rng_state  # noqa: PLC0415
+
+    if ckpt is None:
+        return 0, float("-inf")
+    optimizer.load_state_dict(ckpt["optimizer"])
+    scheduler.load_state_dict(ckpt["scheduler"])
+    load_env_state(env, ckpt["env_state"])
+    set_rng_state(ckpt["rng"])
+    return ckpt["iteration"], ckpt["best_score"]
 
 
 def resume_or_init(ctx: RunContext, cfg: DictConfig, planner: ETPPlanner) -> dict[str, Any] | None:

@@ -21,11 +21,11 @@ from etp_rl.collectors import group_rollout
 from etp_rl.models import freeze, make_actor
 from etp_rl.objectives import GroupAdvantage, GRPOLoss
 from etp_rl.runtime import (
-    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
+    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
 )
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.common import (
-    NullLogger, build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score,
+    NullLogger, build_env, build_planner, env_state, evaluate, restore_training_state, resume_or_init, selection_score,
     start_run,
 )
 
@@ -61,13 +61,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
-    start, best = 0, float("-inf")
-    if ckpt is not None:
-        optimizer.load_state_dict(ckpt["optimizer"])
-        scheduler.load_state_dict(ckpt["scheduler"])
-        load_env_state(env, ckpt["env_state"])
-        set_rng_state(ckpt["rng"])
-        start, best = ckpt["iteration"], ckpt["best_score"]
+    start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
     logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
               else NullLogger())
     trainable = [p for p in planner.parameters() if p.requires_grad]

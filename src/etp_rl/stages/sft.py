@@ -24,11 +24,11 @@ from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
 from etp_rl.models import make_actor
 from etp_rl.objectives.dagger import DAggerLoss
 from etp_rl.runtime import (
-    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
+    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
 )
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.common import (
-    NullLogger, build_env, build_planner, env_state, evaluate, load_env_state, resume_or_init, selection_score,
+    NullLogger, build_env, build_planner, env_state, evaluate, restore_training_state, resume_or_init, selection_score,
     start_run,
 )
 
@@ -76,13 +76,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     collector, mixer = make_dagger_collector(
         source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
-    start, best = 0, float("-inf")
-    if ckpt is not None:  # exact resume: weights, optimiser, schedule, RNG and env stream
-        optimizer.load_state_dict(ckpt["optimizer"])
-        scheduler.load_state_dict(ckpt["scheduler"])
-        load_env_state(env, ckpt["env_state"])
-        set_rng_state(ckpt["rng"])
-        start, best = ckpt["iteration"], ckpt["best_score"]
+    start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
     logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
               else NullLogger())
 
