@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import random
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +105,6 @@ def evaluate_checkpoint(cfg: DictConfig, run_dir: Path, *, resume: bool = False)
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = start_run(cfg)
-    random.seed(int(cfg.seed))
     summary = evaluate_checkpoint(cfg, ctx.run_dir, resume=ctx.resume)
     print(metrics_table({f"{cfg.eval.policy} on {cfg.eval.split}": summary}))
     return summary
