@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig
 from tqdm.auto import tqdm
 
+from etp_rl.config.pretrain import PretrainSource
 from etp_rl.data import load_episodes
 from etp_rl.envs.contract import ACTION_MASK, ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS, TASK_ID
 from etp_rl.models import ETPPlanner
@@ -27,9 +28,9 @@ from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
 )
 from etp_rl.stages.common import build_env, build_planner, resume_or_init, start_run
-from etp_rl.stages.pretrain_data import ExpertSteps, MixedSteps, collect_expert_steps
+from etp_rl.stages.pretrain_data import ExpertSteps, MixedSteps, collect_expert_steps, shuffle_instructions
 
-__all__ = ["run", "pretrain_losses", "validate", "source_steps"]
+__all__ = ["run", "pretrain_losses", "validate", "source_steps", "validation_source"]
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,15 @@ def source_steps(cfg: DictConfig, source: Any, split: str, num_episodes: int) ->
     return steps, env
 
 
+def validation_source(source: Any) -> Any:
+    """The source whose ``val_split`` episodes select the checkpoint: ``source`` itself when it is a world family,
+    else the world's own family of its task id (rxr for 2, r2r otherwise): a source *file* (speaker / annotation
+    output over the training houses) holds no validation split, and scoring it would score training data."""
+    if not source.path:
+        return source
+    return PretrainSource(name="rxr" if int(source.task_id) == 2 else "r2r", task_id=int(source.task_id))
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = start_run(cfg)
     p = cfg.pretrain
@@ -98,7 +108,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         parts.append((steps, src.weight))
         log.info("source %s (task %d): %d steps / %d trajectories", src.name, src.task_id, len(steps), steps.num_traj)
     train = MixedSteps(parts)
-    val, _ = source_steps(cfg, p.sources[0], p.val_split, p.val_samples)
+    val, _ = source_steps(cfg, validation_source(p.sources[0]), p.val_split, p.val_samples)
     log.info("pretraining data: %d train steps / %d trajectories; %d %s steps", len(train), train.num_traj,
              len(val), p.val_split)
     # --- planner, optimiser
@@ -145,7 +155,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if (it + 1) % p.val_every == 0 or last:
             v = validate(planner, val, mask_prob=p.mask_prob)
             score = v["sap_acc"] + v["mlm_acc"]
-            row |= {"val/sap_acc": v["sap_acc"], "val/mlm_acc": v["mlm_acc"], "val/score": score}
+            v_shuf = validate(planner, val_shuffled, mask_prob=p.mask_prob)
+            row |= {"val/sap_acc": v["sap_acc"], "val/mlm_acc": v["mlm_acc"], "val/score": score,
+                    "val/sap_acc_shuffled_text": v_shuf["sap_acc"]}
             if score > best:
                 best = score
                 save(it + 1, "best.pt")
@@ -153,7 +165,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             bar.set_postfix(sap=f"{v['sap_acc']:.2f}", mlm=f"{v['mlm_acc']:.2f}")
         logger.log(row)
     rows = read_jsonl(logger.jsonl)
-    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/mlm_acc"], ctx.run_dir / "curves.png",
+    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/sap_acc_shuffled_text", "val/mlm_acc"], ctx.run_dir / "curves.png",
                 title="Pretraining (SAP + MLM)")
     summary = {"best_val_score": best, "run_dir": str(ctx.run_dir)}
     (ctx.run_dir / "pretrain_summary.json").write_text(json.dumps(summary, indent=2))

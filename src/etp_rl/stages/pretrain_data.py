@@ -19,7 +19,7 @@ from etp_rl.envs import TopoNavEnv
 from etp_rl.envs.contract import EXPERT_ACTION
 from etp_rl.models.baselines import ExpertPolicy
 
-__all__ = ["ExpertSteps", "MixedSteps", "collect_expert_steps"]
+__all__ = ["ExpertSteps", "MixedSteps", "collect_expert_steps", "shuffle_instructions"]
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,25 @@ class ExpertSteps:
         earlier = first + (torch.rand(batch_size, generator=generator) * (last - first).float()).long()
         take_last = (torch.rand(batch_size, generator=generator) < stop_prob) | (last == first)
         return self.steps[torch.where(take_last, last, earlier)]
+
+
+def shuffle_instructions(data: ExpertSteps, *, seed: int = 0) -> ExpertSteps:
+    """The same steps where every trajectory carries another trajectory's instruction (a derangement).
+
+    SAP accuracy on this copy next to the true one tells whether the planner reads its instruction at all.
+    """
+    from etp_rl.envs.contract import ATTENTION_MASK, INPUT_IDS
+
+    if data.num_traj < 2:
+        raise ValueError("shuffle_instructions needs at least 2 trajectories")
+    order = torch.randperm(data.num_traj, generator=torch.Generator().manual_seed(seed))
+    donor = torch.empty_like(order)
+    donor[order] = order.roll(-1)  # trajectory order[i] takes order[i + 1]'s text: nobody keeps its own
+    src = data._first[donor[data.traj]]  # [S] a step of the donor trajectory
+    steps = data.steps.clone(False)
+    for key in (INPUT_IDS, ATTENTION_MASK):
+        steps[key] = data.steps[key][src]
+    return ExpertSteps(steps, data.traj, data.is_last)
 
 
 class MixedSteps:
