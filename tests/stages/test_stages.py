@@ -33,6 +33,11 @@ def test_pretrain_learns_sap_and_writes_run(pretrained):
     assert last_loss < first_loss  # SAP is learned
     for f in ("config.yaml", "metrics.csv", "curves.png", "checkpoints/best.pt", "checkpoints/ckpt_40.pt"):
         assert (pretrained / f).is_file(), f
+    assert all(0.0 <= r["val/sap_acc_shuffled_text"] <= 1.0 for r in val)
+    summary = json.loads((pretrained / "pretrain_summary.json").read_text())
+    for k in ("sap_acc", "mlm_acc", "sap_acc_shuffled_text"):  # the reported split, from best.pt
+        assert 0.0 <= summary[f"val_unseen/{k}"] <= 1.0, k
+    assert summary["val_unseen/num_trajectories"] > 1
 
 
 def _interrupt_after(monkeypatch, n_rows: int) -> None:

@@ -39,6 +39,10 @@ class PretrainConfig:
     sources: list[PretrainSource] = field(default_factory=lambda: [PretrainSource()])
     val_split: str = "val_seen"
     """Checkpoint selection split (sum of SAP and MLM accuracy). NOT the reported split (reference used val_unseen)."""
+    report_split: str | None = "val_unseen"
+    """Split whose SAP / MLM accuracy of the best checkpoint is written to ``pretrain_summary.json`` (null: none)."""
+    report_samples: int = 100
+    """Episodes of ``report_split`` scored at the end (-1: all)."""
     val_every: int = 100
     val_samples: int = 40
     """Episodes of ``val_split`` whose expert steps are scored."""

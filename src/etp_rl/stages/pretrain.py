@@ -27,10 +27,10 @@ from etp_rl.objectives.pretrain import mask_tokens, mlm_loss, sap_loss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
 )
-from etp_rl.stages.common import build_env, build_planner, resume_or_init, start_run
+from etp_rl.stages.common import build_env, build_planner, load_planner_weights, resume_or_init, start_run
 from etp_rl.stages.pretrain_data import ExpertSteps, MixedSteps, collect_expert_steps, shuffle_instructions
 
-__all__ = ["run", "pretrain_losses", "validate", "source_steps", "validation_source"]
+__all__ = ["run", "pretrain_losses", "validate", "source_steps", "validation_source", "report"]
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +66,18 @@ def validate(planner: ETPPlanner, data: ExpertSteps, *, mask_prob: float, batch_
         mlm_n += k
     planner.train(was)
     return {"sap_acc": sap_hits / max(n, 1), "mlm_acc": mlm_hits / max(mlm_n, 1)}
+
+
+def report(cfg: DictConfig, planner: ETPPlanner, checkpoint) -> dict[str, float]:
+    """SAP / MLM accuracy of ``checkpoint`` on ``pretrain.report_split`` (true and shuffled instructions)."""
+    p = cfg.pretrain
+    load_planner_weights(planner, checkpoint)
+    data, _ = source_steps(cfg, validation_source(p.sources[0]), p.report_split, p.report_samples)
+    v = validate(planner, data, mask_prob=p.mask_prob)
+    v_shuf = validate(planner, shuffle_instructions(data, seed=int(cfg.seed)), mask_prob=p.mask_prob)
+    s = p.report_split
+    return {f"{s}/sap_acc": v["sap_acc"], f"{s}/mlm_acc": v["mlm_acc"], f"{s}/sap_acc_shuffled_text": v_shuf["sap_acc"],
+            f"{s}/num_steps": len(data), f"{s}/num_trajectories": data.num_traj}
 
 
 def source_steps(cfg: DictConfig, source: Any, split: str, num_episodes: int) -> tuple[ExpertSteps, Any]:
@@ -109,6 +121,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         log.info("source %s (task %d): %d steps / %d trajectories", src.name, src.task_id, len(steps), steps.num_traj)
     train = MixedSteps(parts)
     val, _ = source_steps(cfg, validation_source(p.sources[0]), p.val_split, p.val_samples)
+    val_shuffled = shuffle_instructions(val, seed=int(cfg.seed))  # SAP here ~= SAP on val: the text is ignored
     log.info("pretraining data: %d train steps / %d trajectories; %d %s steps", len(train), train.num_traj,
              len(val), p.val_split)
     # --- planner, optimiser
@@ -165,8 +178,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             bar.set_postfix(sap=f"{v['sap_acc']:.2f}", mlm=f"{v['mlm_acc']:.2f}")
         logger.log(row)
     rows = read_jsonl(logger.jsonl)
-    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/sap_acc_shuffled_text", "val/mlm_acc"], ctx.run_dir / "curves.png",
-                title="Pretraining (SAP + MLM)")
+    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/sap_acc_shuffled_text", "val/mlm_acc"],
+                ctx.run_dir / "curves.png", title="Pretraining (SAP + MLM)")
     summary = {"best_val_score": best, "run_dir": str(ctx.run_dir)}
+    if p.report_split:
+        summary |= report(cfg, planner, ctx.run_dir / "checkpoints" / "best.pt")
+        log.info("best checkpoint on %s: %s", p.report_split, summary)
     (ctx.run_dir / "pretrain_summary.json").write_text(json.dumps(summary, indent=2))
     return summary
