@@ -1,0 +1,105 @@
+"""Re-instruct house-world episodes with a speaker: the Prevalent-like ``P`` source of the data ablation.
+
+    python -m etp_rl.stages.reinstruct --world house_default --episodes envs/house_default/r2r/train/train.json.gz \
+        --out runs/p_train.json.gz --speaker hallucinating --limit 1000 --skip 1000
+
+Each episode keeps its start, goal, reference path and trajectory id; only the instruction is replaced by the
+speaker's, spoken from the path's per-viewpoint description (``describe_path`` over the reference viewpoints)
+and the task id becomes the speaker's (3 = augmented for the hallucinating speaker, paper §III-A; 1 / 2 for the
+concise / RxR-like ones). The hallucination counts are summed into ``<out>.stats.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from etp_rl.data.episode import Instruction, VLNEpisode
+from etp_rl.data.speakers import ConciseSpeaker, HallucinatingSpeaker, HallucinationConfig, RxRLikeSpeaker
+
+__all__ = ["SPEAKERS", "make_speaker", "reinstruct", "main"]
+
+log = logging.getLogger(__name__)
+SPEAKERS = ("hallucinating", "concise", "rxr_like")
+_TASK = {"hallucinating": 3, "concise": 1, "rxr_like": 2}
+
+
+def make_speaker(kind: str, seed: int = 0, cfg: HallucinationConfig | None = None):
+    """A speaker by name: ``hallucinating`` (Prevalent-like), ``concise`` (R2R-like) or ``rxr_like``."""
+    if kind == "hallucinating":
+        return HallucinatingSpeaker(cfg, seed=seed)
+    if kind == "concise":
+        return ConciseSpeaker(seed)
+    if kind == "rxr_like":
+        return RxRLikeSpeaker(seed)
+    raise ValueError(f"speaker must be one of {SPEAKERS}, got {kind!r}")
+
+
+def reinstruct(episodes: Sequence[VLNEpisode], sim, speaker, *, seed: int = 0, task_id: int | None = None
+               ) -> tuple[list[VLNEpisode], dict]:
+    """New instructions for ``episodes`` (same paths) and the summed hallucination counts (hallucinating only).
+
+    The rng of each episode is seeded by ``(seed, episode index)``, so a subset re-run gives the same texts.
+    """
+    from etp_rl.sim.house.describe import describe_path  # noqa: PLC0415 (stages may import the sim)
+
+    task = int(task_id if task_id is not None else getattr(speaker, "task_id", 3))
+    totals: dict[str, int] = {}
+    out = []
+    for i, e in enumerate(episodes):
+        if not e.reference_path or len(e.reference_path) < 2:
+            raise ValueError(f"episode {e.episode_id}: re-instructing needs a reference_path of >= 2 viewpoints")
+        a = sim.assets(e.scene_id)
+        ref = np.asarray(e.reference_path, dtype=np.float64)[:, [0, 2]]
+        q = e.start_rotation
+        desc = describe_path(a.house, a.tensors, ref, float(2.0 * math.atan2(q[1], q[3])), ref)
+        rng = np.random.default_rng([seed, i])
+        if hasattr(speaker, "speak_with_errors"):
+            text, h = speaker.speak_with_errors(desc, rng)
+            for k, v in dataclasses.asdict(h).items():
+                totals[k] = totals.get(k, 0) + int(v)
+        else:
+            text = speaker.speak(desc, rng)
+        out.append(dataclasses.replace(e, instruction=Instruction(text), task_id=task))
+    return out, totals
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description="Re-instruct house-world episodes with a speaker (same paths).")
+    ap.add_argument("--world", default="house_default")
+    ap.add_argument("--episodes", required=True, help="episode file (.json.gz) whose paths to re-instruct")
+    ap.add_argument("--out", required=True, help="output episode file (.json.gz)")
+    ap.add_argument("--speaker", choices=SPEAKERS, default="hallucinating")
+    ap.add_argument("--skip", type=int, default=0, help="skip this many episodes first")
+    ap.add_argument("--limit", type=int, default=None, help="re-instruct at most this many episodes")
+    ap.add_argument("--landmark-rate", type=float, default=HallucinationConfig.landmark_rate)
+    ap.add_argument("--turn-rate", type=float, default=HallucinationConfig.turn_rate)
+    ap.add_argument("--room-rate", type=float, default=HallucinationConfig.room_rate)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    from etp_rl.data.vlnce_files import load_episodes, save_episodes  # noqa: PLC0415
+    from etp_rl.sim.house import HouseSim  # noqa: PLC0415
+
+    eps = load_episodes(args.episodes).episodes[args.skip:]
+    eps = eps[: args.limit] if args.limit is not None else eps
+    speaker = make_speaker(args.speaker, args.seed,
+                           HallucinationConfig(args.landmark_rate, args.turn_rate, args.room_rate))
+    new, totals = reinstruct(eps, HouseSim(args.world), speaker, seed=args.seed, task_id=_TASK[args.speaker])
+    save_episodes(args.out, new)
+    stats = {"episodes": len(new), "speaker": args.speaker, "source": str(args.episodes), "skip": args.skip,
+             "hallucinations": totals}
+    Path(str(args.out) + ".stats.json").write_text(json.dumps(stats, indent=1))
+    log.info("wrote %d episodes to %s: %s", len(new), args.out, totals)
+    return stats
+
+
+if __name__ == "__main__":
+    main()
