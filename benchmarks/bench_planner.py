@@ -8,7 +8,8 @@ Sections (each prints a table; ``--json`` saves everything):
    equal to the batched logits.
 2. ``padding``: text encode (+ one navigation forward) on real R2R val_unseen instruction lengths: padded to 150
    (the reference's ``max_text_len``) vs padded to the batch's longest vs trimmed + packed (the default).
-3. ``bf16``: fp32 vs bf16 autocast at the issue's anchor shape (B=32, L=80, N=30), with the logit error.
+3. ``bf16``: fp32 vs bf16 autocast vs bf16 weights (``bf16_inference``, grad-free only) at the issue's anchor
+   shape (B=32, L=80, N=30), with the logit error of each.
 
 Run: ``python benchmarks/bench_planner.py --configs tiny base paper --batches 8 32 --json out.json``.
 Timings are the min (and median) over ``--reps`` interleaved runs after one warm-up, with ``torch.set_num_threads(--threads)``.
@@ -18,6 +19,7 @@ Timings are the min (and median) over ``--reps`` interleaved runs after one warm
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
@@ -299,19 +301,54 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
         with torch.no_grad():
             res[f"logits_{prec}"] = p(td)  # full forward (text + navigation) under the config switch
     p.cfg.autocast_bf16 = False
+    # bf16 weights (``bf16_inference``): the same module code on a bf16 copy, no autocast. A bf16 deep copy with
+    # the path's flag set gives the text / navigation split; the full forward uses the real config switch.
+    p16 = copy.deepcopy(p).to(torch.bfloat16)
+    p16._in_bf16 = True
+    with torch.no_grad():
+        text16, tmask16 = p16.encode_text(ids, mask, task)
+
+    def enc_w():
+        with torch.no_grad():
+            p16.encode_text(ids, mask, task)
+
+    def nav_w():
+        with torch.no_grad():
+            p16.graph_forward(text16, tmask16, td)
+
+    def full(ac, w):
+        def f():
+            p.cfg.autocast_bf16, p.cfg.bf16_inference = ac, w
+            with torch.no_grad():
+                p(td)
+            p.cfg.autocast_bf16 = p.cfg.bf16_inference = False
+        return f
+
+    fns.update({"text_bf16w": enc_w, "nav_fwd_bf16w": nav_w, "full_fwd_fp32": full(False, False),
+                "full_fwd_bf16": full(True, False), "full_fwd_bf16w": full(False, True)})
+    p.cfg.bf16_inference = True
+    with torch.no_grad():
+        res["logits_bf16w"] = p(td)
+    p.cfg.bf16_inference = False
     for k, v in timed(fns, reps).items():
         res[k + "_ms"], res[k + "_median_ms"] = v["min_ms"], v["median_ms"]
-    a, b = res.pop("logits_fp32"), res.pop("logits_bf16")
+    a = res.pop("logits_fp32")
     fin = torch.isfinite(a)
-    pa, pb = a.softmax(-1), b.softmax(-1)
-    res["logit_max_abs_err"] = float((a[fin] - b[fin]).abs().max())
     res["logit_std"] = float(a[fin].std())
-    res["prob_max_abs_err"] = float((pa - pb).abs().max())
-    res["argmax_agree"] = float((a.argmax(-1) == b.argmax(-1)).float().mean())
-    kl = (pa * (pa.clamp_min(1e-30).log() - pb.clamp_min(1e-30).log())).sum(-1)
-    res["kl_fp32_bf16_mean"] = float(kl.mean())
-    for key in ("text", "nav_fwd", "nav_fwdbwd"):
+    pa = a.softmax(-1)
+    for prec in ("bf16", "bf16w"):
+        b = res.pop(f"logits_{prec}")
+        sfx = "" if prec == "bf16" else "_w"
+        pb = b.softmax(-1)
+        res["logit_max_abs_err" + sfx] = float((a[fin] - b[fin]).abs().max())
+        res["prob_max_abs_err" + sfx] = float((pa - pb).abs().max())
+        res["argmax_agree" + sfx] = float((a.argmax(-1) == b.argmax(-1)).float().mean())
+        kl = (pa * (pa.clamp_min(1e-30).log() - pb.clamp_min(1e-30).log())).sum(-1)
+        res["kl_fp32_bf16_mean" + sfx] = float(kl.mean())
+    for key in ("text", "nav_fwd", "nav_fwdbwd", "full_fwd"):
         res[f"{key}_ratio"] = res[f"{key}_fp32_ms"] / res[f"{key}_bf16_ms"]
+    for key in ("text", "nav_fwd", "full_fwd"):
+        res[f"{key}_ratio_w"] = res[f"{key}_fp32_ms"] / res[f"{key}_bf16w_ms"]
     print(json.dumps(res), flush=True)
     return res
 

@@ -181,6 +181,52 @@ def test_bf16_autocast_close_to_fp32():
     assert (l16[fin] - l32[fin]).abs().max() < 0.05
 
 
+def test_bf16_inference_weight_copy():
+    """bf16_inference: no-grad calls use a bf16 weight copy (cast once, refreshed on update); grad calls stay fp32."""
+    p = tiny_planner().eval()
+    td = obs(4, seed=8)
+    with torch.no_grad():
+        l32 = p(td)
+        p.cfg.bf16_inference = True
+        l16 = p(td)
+        w = p.bf16_weights()
+        assert p(td).equal(l16) and p.bf16_weights() is w  # cached copy reused
+    fin = torch.isfinite(l32)
+    assert l16.dtype == torch.float32 and not l16.equal(l32)
+    assert (l16[fin] - l32[fin]).abs().max() < 0.05
+    assert all(v.dtype == torch.bfloat16 for v in w.values())
+    torch.testing.assert_close(p(td)[fin], l32[fin], atol=1e-6, rtol=1e-6)  # grad enabled: the fp32 weights
+    with torch.no_grad():
+        p.sap_head.net[-1].bias.add_(1.0)  # an in-place update (optimizer step) refreshes the copy
+        assert p.bf16_weights() is not w
+        torch.testing.assert_close(p(td)[fin], l16[fin] + 1.0, atol=0.02, rtol=0)
+    p.train()  # train mode (dropout in sampling) works on the bf16 path too
+    with torch.no_grad():
+        assert torch.isfinite(p(td)[fin]).all()
+
+
+def test_dpft_packed_equals_padded_layers():
+    """DPFT on packed real rows == the padded layer computation on real rows (garbage in padding rows)."""
+    p = tiny_planner().eval()
+    g = torch.Generator().manual_seed(0)
+    B, L, N, H = 3, 7, 5, p.cfg.hidden_size
+    text, graph = torch.randn(B, L, H, generator=g), torch.randn(B, N, H, generator=g)
+    tm = torch.arange(L)[None] < torch.tensor([7, 3, 5])[:, None]
+    nm = torch.arange(N)[None] < torch.tensor([2, 5, 4])[:, None]
+    pd = torch.rand(B, N, N, generator=g)
+    from etp_rl.models.layers import additive_key_mask
+    t_add = additive_key_mask(tm)
+    with torch.no_grad():
+        t_ref, g_ref = text, graph
+        gm, gsm = p.dpft.graph_masks(nm, pd, torch.float32)
+        for layer in p.dpft.layers:
+            t_ref, g_ref = layer(t_ref, g_ref, t_add, gm, gsm)
+        t_out, g_out = p.dpft(text, t_add, graph, nm, pd)
+    torch.testing.assert_close(t_out[tm], t_ref[tm], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(g_out[nm], g_ref[nm], atol=1e-5, rtol=1e-5)
+    assert (t_out[~tm] == 0).all() and (g_out[~nm] == 0).all()
+
+
 def test_mlm_logits_shapes():
     p = tiny_planner().eval()
     td = obs(3, seed=9)

@@ -68,6 +68,10 @@ class PlannerConfig:
     """Text encoder layers run their projections/FFN on real tokens only (packed); false = padded compute."""
     autocast_bf16: bool = False
     """Run the forward under CPU/GPU bfloat16 autocast (logits returned in float32)."""
+    bf16_inference: bool = False
+    """Grad-free calls (rollouts, evaluation) run on a bfloat16 copy of the weights, cast once and refreshed when
+    the weights change, with no autocast (activations stay bf16, LN/softmax included); logits in float32.
+    Calls with grad enabled are unchanged (fp32, or autocast per ``autocast_bf16``)."""
 
     def __post_init__(self) -> None:
         if self.hidden_size % self.num_heads:

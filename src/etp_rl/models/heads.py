@@ -7,7 +7,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from etp_rl.models.config import PlannerConfig
-from etp_rl.models.layers import MultiHeadAttention
+from etp_rl.models.layers import MultiHeadAttention, Packing
 
 __all__ = ["MLMHead", "SAPHead", "TextGuidedRefinement"]
 
@@ -28,7 +28,14 @@ class TextGuidedRefinement(nn.Module):
         self.norm = nn.LayerNorm(H, eps=cfg.layer_norm_eps)
 
     def forward(self, graph: torch.Tensor, text: torch.Tensor, text_mask: torch.Tensor) -> torch.Tensor:
-        g = self.graph_query_text(graph, text, text_mask)
+        return self._ffn(self.graph_query_text(graph, text, text_mask))
+
+    def forward_packed(self, gp: torch.Tensor, g_pk: Packing, tp: torch.Tensor, t_pk: Packing,
+                       text_mask: torch.Tensor) -> torch.Tensor:
+        """``forward`` on packed rows: graph ``gp`` [G,H], text ``tp`` [T,H] -> [G,H]."""
+        return self._ffn(self.graph_query_text.forward_packed(gp, g_pk, tp, t_pk, text_mask))
+
+    def _ffn(self, g: torch.Tensor) -> torch.Tensor:
         return self.norm(g + self.dropout(self.fc2(self.dropout(F.gelu(self.fc1(g))))))
 
 

@@ -16,6 +16,7 @@ __all__ = [
     "BertLayer",
     "FeedForward",
     "MultiHeadAttention",
+    "Packing",
     "PreLNLayer",
     "additive_key_mask",
 ]
@@ -25,6 +26,42 @@ def additive_key_mask(key_mask: torch.Tensor, dtype: torch.dtype = torch.float32
     """[B, Lk] bool (True = real) -> [B, 1, 1, Lk] additive mask (0 real, -inf padding)."""
     out = torch.zeros(key_mask.shape, dtype=dtype, device=key_mask.device)
     return out.masked_fill(~key_mask, float("-inf"))[:, None, None, :]
+
+
+class Packing:
+    """Where the real rows of a padded ``[B,L,...]`` batch live: ``idx`` [T] = their flat positions in ``B*L``.
+
+    Packed tensors are ``[T,...]`` (real rows only, in row-major order). Linear layers, LN, FFN and dropout are
+    row-wise, so running them on the packed rows gives the real rows of the padded computation; only the SDPA
+    core needs the padded ``[B,heads,L,d]`` layout (``heads``). Built once per batch and stream.
+    """
+
+    def __init__(self, mask: torch.Tensor):
+        self.B, self.L = mask.shape
+        self.mask = mask
+        self.dense = bool(mask.all())  # no padding at all: pack/unpack are reshapes
+        self.idx = mask.reshape(-1).nonzero().squeeze(1)
+
+    def pack(self, x: torch.Tensor) -> torch.Tensor:
+        """[B,L,*] -> [T,*]."""
+        flat = x.reshape(self.B * self.L, *x.shape[2:])
+        return flat if self.dense else flat.index_select(0, self.idx)
+
+    def unpack(self, xp: torch.Tensor) -> torch.Tensor:
+        """[T,*] -> [B,L,*] with zeros on padding rows."""
+        if not self.dense:
+            xp = xp.new_zeros(self.B * self.L, *xp.shape[1:]).index_copy(0, self.idx, xp)
+        return xp.view(self.B, self.L, *xp.shape[1:])
+
+    def heads(self, xp: torch.Tensor, num_heads: int) -> torch.Tensor:
+        """Packed projections [T,H] -> padded per-head [B,heads,L,H/heads] (zeros on padding)."""
+        H = xp.shape[-1]
+        return self.unpack(xp).view(self.B, self.L, num_heads, H // num_heads).transpose(1, 2)
+
+    def from_heads(self, o: torch.Tensor) -> torch.Tensor:
+        """SDPA output [B,heads,L,d] -> packed [T, heads*d]."""
+        B, h, L, d = o.shape
+        return self.pack(o.transpose(1, 2).reshape(B, L, h * d))
 
 
 class MultiHeadAttention(nn.Module):
@@ -58,6 +95,19 @@ class MultiHeadAttention(nn.Module):
         B, h, L, d = out.shape
         return out.transpose(1, 2).reshape(B, L, h * d)
 
+    def forward_packed(self, qp: torch.Tensor, q_pk: Packing, kvp: torch.Tensor, kv_pk: Packing,
+                       mask: torch.Tensor | None) -> torch.Tensor:
+        """``forward`` on packed rows: ``qp`` [Tq,H] (rows ``q_pk``), ``kvp`` [Tk,Hkv] (rows ``kv_pk``) -> [Tq,H].
+
+        Projections run on the real rows only; SDPA on the padded layout (padding keys must be masked).
+        """
+        h = self.num_heads
+        q, k, v = q_pk.heads(self.query(qp), h), kv_pk.heads(self.key(kvp), h), kv_pk.heads(self.value(kvp), h)
+        if mask is not None and mask.dtype != q.dtype:
+            mask = mask.to(q.dtype)
+        p = self.attn_dropout if self.training else 0.0
+        return q_pk.from_heads(F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p))
+
 
 class FeedForward(nn.Module):
     """Post-LN BERT FFN: ``LN(x + Drop(W2 GELU(W1 x)))`` (``intermediate`` / ``output`` in BERT)."""
@@ -86,6 +136,11 @@ class BertAttentionBlock(nn.Module):
     def forward(self, q_in: torch.Tensor, kv_in: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         return self.norm(q_in + self.dropout(self.dense(self.attn(q_in, kv_in, mask))))
 
+    def forward_packed(self, qp: torch.Tensor, q_pk: Packing, kvp: torch.Tensor, kv_pk: Packing,
+                       mask: torch.Tensor | None) -> torch.Tensor:
+        """``forward`` on packed rows (see ``MultiHeadAttention.forward_packed``). ``[Tq,H] -> [Tq,H]``."""
+        return self.norm(qp + self.dropout(self.dense(self.attn.forward_packed(qp, q_pk, kvp, kv_pk, mask))))
+
 
 class BertLayer(nn.Module):
     """One post-LN BERT encoder layer: self-attention block then FFN. ``[B,L,H] -> [B,L,H]``."""
@@ -99,29 +154,13 @@ class BertLayer(nn.Module):
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         return self.ffn(self.attention(x, x, mask))
 
-    def forward_packed(self, xp: torch.Tensor, idx: torch.Tensor, shape: tuple[int, int],
-                       mask: torch.Tensor) -> torch.Tensor:
-        """Same layer on *packed* real tokens ``xp`` [T,H] (``idx`` [T]: their flat positions in [B*L]).
+    def forward_packed(self, xp: torch.Tensor, pk: Packing, mask: torch.Tensor) -> torch.Tensor:
+        """Same layer on *packed* real tokens ``xp`` [T,H] (rows ``pk``).
 
         Projections, LN and FFN run on the T real tokens only; just the SDPA core sees the padded [B,L] layout.
         Real-token outputs equal ``forward`` on the padded batch.
         """
-        B, L = shape
-        att, mha = self.attention, self.attention.attn
-        H = xp.shape[1]
-        h = mha.num_heads
-
-        def unpack(t: torch.Tensor) -> torch.Tensor:
-            return t.new_zeros(B * L, H).index_copy(0, idx, t).view(B, L, h, H // h).transpose(1, 2)
-
-        q, k, v = unpack(mha.query(xp)), unpack(mha.key(xp)), unpack(mha.value(xp))
-        if mask.dtype != q.dtype:
-            mask = mask.to(q.dtype)
-        p = mha.attn_dropout if self.training else 0.0
-        o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
-        o = o.transpose(1, 2).reshape(B * L, H).index_select(0, idx)
-        xp = att.norm(xp + att.dropout(att.dense(o)))
-        return self.ffn(xp)
+        return self.ffn(self.attention.forward_packed(xp, pk, xp, pk, mask))
 
 
 class PreLNLayer(nn.Module):

@@ -40,7 +40,7 @@ from etp_rl.envs.contract import (
 from etp_rl.models.config import PlannerConfig
 from etp_rl.models.graph import DPFTEncoder
 from etp_rl.models.heads import MLMHead, SAPHead, TextGuidedRefinement
-from etp_rl.models.layers import additive_key_mask
+from etp_rl.models.layers import Packing, additive_key_mask
 from etp_rl.models.panorama import PanoramaEncoder
 from etp_rl.models.text_encoder import TextEncoder, load_pretrained_text_encoder
 
@@ -100,6 +100,8 @@ class ETPPlanner(nn.Module):
         self.dropout_in_frozen = cfg.dropout_in_frozen
         self.frozen_parts: tuple[str, ...] = ()
         self._text_cache: dict | None = None
+        self._bf16: dict | None = None  # bf16 weight copy of the bf16-inference path (not in state_dict)
+        self._in_bf16 = False
         self.apply(self._init_weights)
         if cfg.pretrained_text:
             load_pretrained_text_encoder(self.text_encoder, cfg.pretrained_text)
@@ -131,7 +133,8 @@ class ETPPlanner(nn.Module):
         return torch.no_grad() if self._part_frozen(part) else contextlib.nullcontext()
 
     def _autocast(self, device: torch.device):
-        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=self.cfg.autocast_bf16)
+        on = self.cfg.autocast_bf16 and not self._in_bf16  # the bf16-weight path needs no autocast
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=on)
 
     # ------------------------------------------------------------------ text
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor
@@ -161,7 +164,8 @@ class ETPPlanner(nn.Module):
 
     def _cached_encode(self, uniq: torch.Tensor) -> torch.Tensor:
         """Reuse the embeddings of instructions seen in the previous no-grad call (same weights and mode)."""
-        state = (self.text_encoder.training, self.cfg.autocast_bf16, _param_version(self.text_encoder), uniq.device)
+        state = (self.text_encoder.training, self.cfg.autocast_bf16, self._in_bf16, _param_version(self.text_encoder),
+                 uniq.device)
         c = self._text_cache
         if c is None or c["state"] != state:
             emb = self._encode_keys(uniq)
@@ -198,8 +202,9 @@ class ETPPlanner(nn.Module):
         vis_real = node_mask[:, 1 : 1 + Nv]
         type_row = self.text_encoder.embeddings.token_type_embeddings.weight[1]
         with self._maybe_no_grad("pano"):
-            out = self.pano_encoder(rgb[vis_real], depth[vis_real], self.view_angles.to(rgb.dtype), cand[vis_real],
-                                    type_row)  # [R,12,H], R = real visited panoramas
+            wdt = self.pano_encoder.rgb_linear.weight.dtype  # bf16 on the bf16-inference path, else fp32
+            out = self.pano_encoder(rgb[vis_real].to(wdt), depth[vis_real].to(wdt), self.view_angles.to(wdt),
+                                    cand[vis_real], type_row)  # [R,12,H], R = real visited panoramas
         tok = out.new_zeros(B, Nv, V, out.shape[-1]).index_put((vis_real,), out)
         visited = tok.mean(2)  # [B,Nv,H]
         valid = ghost_obs[..., 0] >= 0  # [B,Ng,M]
@@ -211,7 +216,8 @@ class ETPPlanner(nn.Module):
 
     def graph_forward(self, text: torch.Tensor, text_mask: torch.Tensor, obs: TensorDictBase
                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """DPFT + refinement + SAP on a flat [B] batch. Returns (text [B,L',H], graph [B,Nc,H], logits [B,N])."""
+        """DPFT + refinement + SAP on a flat [B] batch. Returns (text [B,L',H], graph [B,Nc,H], logits [B,N]);
+        padding rows of text/graph are zeros (they are never computed)."""
         node_mask = obs[NODE_MASK].bool()
         img = self.node_features(obs[RGB_FEATS], obs[DEPTH_FEATS], obs[VIEW_CAND].bool(), obs[GHOST_OBS], node_mask)
         B, N = node_mask.shape
@@ -223,21 +229,42 @@ class ETPPlanner(nn.Module):
         pair = obs[PAIR_DIST].gather(1, idx[:, :, None].expand(B, Nc, N)).gather(2, idx[:, None, :].expand(B, Nc, Nc))
         graph = self.dpft.embed(take(img), take(obs[STEP_IDS]), obs[TASK_ID], mask_c, take(obs[POS_FTS]).to(img.dtype))
         text_add = additive_key_mask(text_mask, graph.dtype)
-        text, graph = self.dpft(text, text_add, graph, mask_c, pair)
-        refined = self.refine(graph, text, text_add)
-        logits_c = self.sap_head(torch.cat([graph, refined], -1)).float()
-        logits = logits_c.new_full((B, N), float("-inf")).scatter(1, idx, logits_c)
+        # packed streams: every projection / LN / FFN of DPFT, refinement and SAP runs on real rows only
+        t_pk, g_pk = Packing(text_mask), Packing(mask_c)
+        tp, gp = self.dpft.forward_packed(t_pk.pack(text), t_pk, text_add, g_pk.pack(graph), g_pk, pair)
+        refined = self.refine.forward_packed(gp, g_pk, tp, t_pk, text_add)
+        logits_p = self.sap_head(torch.cat([gp, refined], -1)).float()  # [G] real nodes
+        dest = (idx + torch.arange(B, device=idx.device)[:, None] * N).reshape(-1)[g_pk.idx]  # flat [B*N] slots
+        logits = logits_p.new_full((B * N,), float("-inf")).index_copy(0, dest, logits_p).view(B, N)
         logits = logits.masked_fill(~obs[ACTION_MASK].bool(), float("-inf"))
-        return text, graph, logits
+        return t_pk.unpack(tp), g_pk.unpack(gp), logits
 
     # ------------------------------------------------------------------ public passes
+    def bf16_weights(self) -> dict[str, torch.Tensor]:
+        """The bfloat16 copy of every parameter (name -> tensor) used by ``bf16_inference``; cast once, and again
+        only after the fp32 weights changed (optimizer step, ``load_state_dict``)."""
+        version = _param_version(self)
+        if self._bf16 is None or self._bf16["version"] != version:
+            with torch.no_grad():
+                params = {n: p.detach().to(torch.bfloat16) for n, p in self.named_parameters()}
+            self._bf16 = {"version": version, "params": params}
+        return self._bf16["params"]
+
     def forward(self, obs: TensorDictBase) -> torch.Tensor:
         """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions."""
+        if self.cfg.bf16_inference and not torch.is_grad_enabled() and not self._in_bf16:
+            self._in_bf16 = True
+            try:  # same module code on the bf16 weights; modes (train/eval, frozen parts) are this module's
+                return torch.func.functional_call(self, self.bf16_weights(), (obs,), strict=False)
+            finally:
+                self._in_bf16 = False
         shape = obs.batch_size
         flat = obs.reshape(-1) if len(shape) != 1 else obs
         with self._autocast(flat[NODE_MASK].device):
             if TEXT_EMBEDS in flat.keys(include_nested=True):
                 text = flat[TEXT_EMBEDS]
+                if self._in_bf16:
+                    text = text.to(torch.bfloat16)
                 text_mask = flat[ATTENTION_MASK].bool()[:, : text.shape[1]]
             else:
                 text, text_mask = self.text_features(flat[INPUT_IDS], flat[ATTENTION_MASK], flat[TASK_ID])

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from etp_rl.models.config import PlannerConfig
-from etp_rl.models.layers import BertLayer, additive_key_mask
+from etp_rl.models.layers import BertLayer, Packing, additive_key_mask
 
 __all__ = [
     "TextEmbeddings",
@@ -64,7 +64,7 @@ class TextEmbeddings(nn.Module):
         task = self.task_embeddings(task_id[:, None] * attention_mask.long())
         keep = task_drop_keep(B, self.task_drop_prob, self.training, x.device)
         if keep is not None:
-            task = task * keep
+            task = task * keep.to(task.dtype)
         return self.dropout(self.norm(x + task))
 
 
@@ -89,12 +89,11 @@ class TextEncoder(nn.Module):
             for layer in self.layers:
                 x = layer(x, mask)
             return x
-        B, L, H = x.shape
-        idx = am.reshape(-1).nonzero().squeeze(1)  # [T] flat positions of the real tokens
-        xp = x.reshape(B * L, H).index_select(0, idx)
+        pk = Packing(am)  # real-token rows, built once for all layers
+        xp = pk.pack(x)
         for layer in self.layers:
-            xp = layer.forward_packed(xp, idx, (B, L), mask)
-        return xp.new_zeros(B * L, H).index_copy(0, idx, xp).view(B, L, H)
+            xp = layer.forward_packed(xp, pk, mask)
+        return pk.unpack(xp)
 
 
 def resolve_pretrained_path(name: str) -> Path:
