@@ -124,6 +124,27 @@ def table(per_seed: dict[int, dict[str, dict]]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def pretrain_table(out: Path, seeds: list[int]) -> str:
+    """SAP / MLM accuracy of each seed's best pretraining checkpoint on the reported split, with the SAP accuracy
+    under shuffled instructions (equal to SAP: the planner does not read its instruction)."""
+    rows = []
+    for seed in seeds:
+        f = out / f"seed{seed}" / "pretrain" / "pretrain_summary.json"
+        if f.exists():
+            rows.append(json.loads(f.read_text()))
+    split = next((k.split("/")[0] for r in rows for k in r if k.endswith("/sap_acc")), None)
+    if split is None:
+        return ""
+    keys = [("SAP acc", "sap_acc"), ("MLM acc", "mlm_acc"), ("SAP acc, shuffled instructions", "sap_acc_shuffled_text")]
+    cells = []
+    for _, k in keys:
+        vals = [r[f"{split}/{k}"] for r in rows if f"{split}/{k}" in r]
+        sd = statistics.pstdev(vals) if len(vals) > 1 else 0.0
+        cells.append(f"{statistics.fmean(vals):.3f} ± {sd:.3f}")
+    head = f"| pretraining, {split} expert steps | " + " | ".join(n for n, _ in keys) + " | seeds |\n"
+    return head + "|---" * (len(keys) + 2) + "|\n| best checkpoint | " + " | ".join(cells) + f" | {len(rows)} |\n"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -136,7 +157,7 @@ def main() -> int:
     a = ap.parse_args()
     out = Path(a.out)
     if a.collect:
-        md = table(collect(out, a.seeds))
+        md = table(collect(out, a.seeds)) + "\n" + pretrain_table(out, a.seeds)
         (out / "table.md").write_text(md)
         print(md)
         return 0
@@ -147,7 +168,7 @@ def main() -> int:
         eval_extra = [f"eval.num_episodes={eval_extra[-1].split('=', 1)[1]}"] if eval_extra else []
         futs = {s: pool.submit(run_seed, s, out, common, s in abl, eval_extra) for s in a.seeds}
         per_seed = {s: f.result() for s, f in futs.items()}
-    md = table(per_seed)
+    md = table(per_seed) + "\n" + pretrain_table(out, a.seeds)
     (out / "table.md").write_text(md)
     (out / "results.json").write_text(json.dumps(per_seed, indent=2))
     print(md)
