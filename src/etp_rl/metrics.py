@@ -30,8 +30,9 @@ from typing import Literal
 
 import numpy as np
 import torch
-from fastdtw import fastdtw
 from torch import Tensor
+
+from etp_rl._fastdtw import fastdtw_cost
 
 __all__ = [
     "REWARD_SUCCESS_DISTANCE",
@@ -329,8 +330,8 @@ def _fast_dtw(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor, radius: int) -> Tens
     qn, rn = q.detach().double().cpu().numpy(), r.detach().double().cpu().numpy()
     lqn, lrn = lq.tolist(), lr.tolist()
     out = np.empty(len(lqn))
-    for b, (a, c) in enumerate(zip(lqn, lrn)):  # fastdtw is a per-pair Python library
-        out[b] = fastdtw(qn[b, :a], rn[b, :c], radius=radius, dist=2)[0]
+    for b, (a, c) in enumerate(zip(lqn, lrn)):  # per pair; fastdtw_cost == the fastdtw package's cost, ~15x faster
+        out[b] = fastdtw_cost(qn[b, :a], rn[b, :c], radius)
     return torch.from_numpy(out).to(q.device)
 
 

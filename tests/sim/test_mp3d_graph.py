@@ -158,5 +158,30 @@ def test_snapping_and_bad_input(sim):
         sim.panorama(torch.arange(4))
 
 
+def test_geodesic_miss_cache_equals_direct_search(sim):
+    """Off-viewpoint points (cached nearest-node search) give what the uncached search gives, repeats included."""
+    sim.reset_nodes(VAL + VAL[:1], torch.tensor([0, 3, 5, 1]), torch.zeros(4))
+    g = torch.Generator().manual_seed(0)
+    idx = torch.arange(4)
+    pk = sim.packed
+    base = pk.floor[pk.rows(sim.scan_idx[:, None], torch.randint(0, 20, (4, 6), generator=g))]
+    pts = base + torch.randn(4, 6, 3, generator=g) * torch.tensor([0.8, 0.05, 0.8])
+    pts[:, 3] = 0.0  # dead-ghost style zeros
+    pts[:, 4] = pts[:, 2]  # exact repeat
+    pts[:, 5] = pts[:, 2] + 1e-4  # same 1 cm cell, different point
+    goal = pts[:, 0] + 0.3
+    for _ in range(2):  # second round: everything from the cache
+        got = sim.geodesic_distance(idx, pts, goal)
+        scan = sim.scan_idx
+        pn = pk.nearest_nodes(scan, pts, sim.floor_tol_m)[0]
+        exact = pk.exact_nodes(scan, pts)
+        pn = torch.where(exact >= 0, exact, pn)
+        gn = pk.nearest_nodes(scan, goal[:, None], sim.floor_tol_m)[0]
+        p_off = (pts - pk.floor[pk.rows(scan[:, None], pn)]).norm(dim=-1)
+        g_off = (goal - pk.floor[pk.rows(scan, gn[:, 0])]).norm(dim=-1)
+        want = pk.dist(scan[:, None], pn, gn) + p_off + g_off[:, None]
+        assert torch.equal(got, want)
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -339,14 +339,18 @@ class TopoNavEnv(EnvBase):
             CURRENT_NODE: cur + 1, ACTION_MASK: amask, EXPERT_ACTION: expert,
             EPISODE_ID: self.ids[idx, 0], GROUP_ID: self.ids[idx, 1], DATASET_INDEX: self.ids[idx, 2],
         }
-        rows.update({("metrics", k): torch.zeros(idx.numel()) for k in METRIC_KEYS})
-        rows = TensorDict(rows, batch_size=[idx.numel()])
         if self._obs is None:
             if idx.numel() != B:
                 raise RuntimeError("the first observation must cover every row")
-            self._obs = rows
-        else:
-            self._obs[idx] = rows
+            rows.update({("metrics", k): torch.zeros(idx.numel()) for k in METRIC_KEYS})
+            self._obs = TensorDict(rows, batch_size=[idx.numel()])
+        else:  # write the rows into the cached tensors (a TensorDict row assignment costs ~10x more)
+            obs = self._obs
+            for k, v in rows.items():
+                obs.get(k)[idx] = v
+            mt = obs.get("metrics")
+            for k in METRIC_KEYS:
+                mt.get(k)[idx] = 0.0
         self._update_action_mask(self._obs[ACTION_MASK])
         self.timings["map"] += t1 - t0
         self.timings["expert"] += t2 - t1

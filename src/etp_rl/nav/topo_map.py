@@ -143,47 +143,55 @@ class TopoMap:
         ar_v = torch.arange(self.Nv)
         self.view_cand[idx[:, None].expand(K, C)[cand_mask], node[:, None].expand(K, C)[cand_mask],
                        cand_view[cand_mask]] = True
-        for c in range(C):  # <= 5 candidates, batched over K
-            valid = cand_mask[:, c]
-            if not bool(valid.any()):
+        # 1) near a visited node (other than the current one) -> edge, no ghost. Visited nodes do not change
+        # while candidates are added, so this test runs for all candidates at once; an edge's weight is the
+        # distance between its two nodes, so repeated pairs write the same value.
+        vmask = (ar_v[None] < self.vis_n[idx, None]) & (ar_v[None] != node[:, None])  # [K,Nv]
+        dv = torch.where(vmask[:, None], (self.vis_pos[idx][:, None] - cand_pos[:, :, None]).norm(dim=-1), INF)
+        dvmin, vj = dv.min(2)  # [K,C]
+        near_v = cand_mask & (dvmin < self.radius)
+        if bool(near_v.any()):
+            kk, cc = near_v.nonzero(as_tuple=True)
+            ii, nn, jj = idx[kk], node[kk], vj[kk, cc]
+            w = (self.vis_pos[ii, nn] - self.vis_pos[ii, jj]).norm(dim=-1)
+            w = torch.minimum(w, self.adj[ii, nn, jj])
+            self.adj[ii, nn, jj] = w
+            self.adj[ii, jj, nn] = w
+        rest_all = cand_mask & ~near_v
+        for c in range(C):  # <= 5 candidates in slot order, batched over K (ghosts change from one to the next)
+            rest = rest_all[:, c]
+            if not bool(rest.any()):
                 continue
-            i, n, p = idx[valid], node[valid], cand_pos[valid, c]
-            real, view = cand_real[valid, c], cand_view[valid, c]
-            # 1) near a visited node (other than the current one) -> edge, no ghost
-            vmask = (ar_v[None] < self.vis_n[i, None]) & (ar_v[None] != n[:, None])
-            dv = torch.where(vmask, (self.vis_pos[i] - p[:, None]).norm(dim=-1), INF)
-            dvmin, vj = dv.min(1)
-            near_v = dvmin < self.radius
-            if bool(near_v.any()):
-                ii, nn, jj = i[near_v], n[near_v], vj[near_v]
-                w = (self.vis_pos[ii, nn] - self.vis_pos[ii, jj]).norm(dim=-1)
-                w = torch.minimum(w, self.adj[ii, nn, jj])
-                self.adj[ii, nn, jj] = w
-                self.adj[ii, jj, nn] = w
+            i, n, p = idx[rest], node[rest], cand_pos[rest, c]
+            real, view = cand_real[rest, c], cand_view[rest, c]
             # 2) near an alive ghost -> merge
-            rest = ~near_v
-            gpos = self.ghost_pos[i]
+            gpos = self.g_sum[i] / self.g_cnt[i].clamp_min(1)[..., None]
             dg = torch.where(self.g_alive[i], (gpos - p[:, None]).norm(dim=-1), INF)
             dgmin, gj = dg.min(1)
-            merge = rest & (dgmin < self.radius)
-            if bool(merge.any()):
-                self._observe(i[merge], gj[merge], n[merge], view[merge], p[merge], real[merge], generator)
+            merge = dgmin < self.radius
             # 3) otherwise a new ghost in the first free slot
-            new = rest & ~merge
-            if bool(new.any()):
-                ii = i[new]
+            new = ~merge
+            sel_m = merge.nonzero().squeeze(1)
+            sel_n = new.nonzero().squeeze(1)
+            if sel_n.numel():
+                ii = i[sel_n]
                 free = ~self.g_alive[ii]
                 has = free.any(1)
-                self.overflow[ii[~has]] += 1
+                if not bool(has.all()):
+                    self.overflow[ii[~has]] += 1
                 slot = free.float().argmax(1)
-                ii, slot = ii[has], slot[has]
-                sel = new.nonzero().squeeze(1)[has]
+                ii, slot, sel_n = ii[has], slot[has], sel_n[has]
                 self.g_alive[ii, slot] = True
                 self.g_sum[ii, slot] = 0
                 self.g_cnt[ii, slot] = 0
                 self.g_obs[ii, slot] = -1
                 self.g_front[ii, slot] = False
-                self._observe(ii, slot, n[sel], view[sel], p[sel], real[sel], generator)
+                gj = gj.clone()
+                gj[sel_n] = slot
+            # one observation call, merged rows first (the order of the reservoir draws)
+            sel = torch.cat([sel_m, sel_n])
+            if sel.numel():
+                self._observe(i[sel], gj[sel], n[sel], view[sel], p[sel], real[sel], generator)
 
     def _observe(self, i, g, node, view, pos, real, generator) -> None:
         """One more observation of ghosts ``g`` of maps ``i``: running mean, obs list, fronts, real position."""
@@ -218,16 +226,35 @@ class TopoMap:
             the best front, ``gg`` [K,Ng,Ng] ghost→ghost.
         """
         r = slice(None) if rows is None else rows
-        sp, hops = floyd_warshall(self.adj[r])
-        alive = self.g_alive[r]
-        gpos = self.ghost_pos[r]
-        fd = torch.cdist(gpos, self.vis_pos[r])  # [K,Ng,Nv]
+        adj, alive = self.adj[r], self.g_alive[r]
+        K, Nv, Ng = adj.shape[0], self.Nv, self.Ng
+        # Work on the occupied corner only: n visited slots (the most any of these maps has) and G ghost slots (up
+        # to the last alive one). Slots past them have no edge and no front, so every min over them is inf and
+        # the full-size results are exactly the padding written below (sp/hops inf off the diagonal, vg/gg inf,
+        # vg_front 0); tests/nav/test_topo_map.py checks this against the uncropped computation.
+        n = max(int(self.vis_n[r].max()) if K else 1, 1)
+        ar_g = torch.arange(1, Ng + 1)
+        G = max(int((alive * ar_g).amax()) if K else 1, 1)
+        sp_n, hops_n = floyd_warshall(adj[:, :n, :n])
+        eye_v = self._eye
+        sp = torch.where(eye_v, 0.0, INF).expand(K, Nv, Nv).clone()
+        hops = sp.clone()
+        sp[:, :n, :n] = sp_n
+        hops[:, :n, :n] = hops_n
+        gpos = self.g_sum[r] / self.g_cnt[r].clamp_min(1)[..., None]
+        fd = torch.cdist(gpos, self.vis_pos[r])  # [K,Ng,Nv] (full size: cdist's algorithm depends on the size)
         fd = torch.where(self.g_front[r] & alive[..., None], fd, INF)
+        fd_n = fd[:, :G, :n]
         # node -> ghost through its best front: min_f sp[v,f] + |f - g|
-        tot = sp[:, :, :, None] + fd.transpose(1, 2)[:, None, :, :]  # [K,Nv(v),Nv(f),Ng]
-        vg, vg_front = tot.min(2)
+        tot = sp_n[:, :, :, None] + fd_n.transpose(1, 2)[:, None, :, :]  # [K,n(v),n(f),G]
+        vg_n, vgf_n = tot.min(2)
+        vg = torch.full((K, Nv, Ng), INF)
+        vg_front = torch.zeros(K, Nv, Ng, dtype=torch.long)
+        vg[:, :n, :G] = vg_n
+        vg_front[:, :n, :G] = vgf_n
         # ghost -> ghost: min_f1 |g1 - f1| + d(f1, g2)
-        gg = (fd[:, :, :, None] + vg[:, None, :, :]).amin(2)  # [K,Ng,Ng]
+        gg = torch.full((K, Ng, Ng), INF)
+        gg[:, :G, :G] = (fd_n[:, :, :, None] + vg_n[:, None, :, :]).amin(2)  # [K,G,G]
         eye = torch.eye(self.Ng, dtype=torch.bool)
         gg = gg.masked_fill(eye & alive[:, :, None], 0.0)
         return {"sp": sp, "hops": hops, "front_d": fd, "vg": vg, "vg_front": vg_front, "gg": gg}

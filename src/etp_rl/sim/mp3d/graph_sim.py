@@ -26,7 +26,7 @@ import torch
 
 from etp_rl.data.mp3d_connectivity import ScanGraph, list_scans
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
-from etp_rl.sim.mp3d.packed import PackedGraphs
+from etp_rl.sim.mp3d.packed import PackedGraphs, _position_keys
 
 __all__ = ["MP3DGraphSim", "heading_to_yaw", "yaw_to_target"]
 
@@ -89,6 +89,7 @@ class MP3DGraphSim(Simulator):
         self._node = torch.zeros(B, dtype=torch.long)
         self._yaw = torch.zeros(B, dtype=torch.float32)
         self._placed = False
+        self._miss_cache: dict[tuple[int | float, ...], int] = {}  # (scan, x, y, z) -> nearest node
 
     # ---------------------------------------------------------------- state
     @property
@@ -235,7 +236,33 @@ class MP3DGraphSim(Simulator):
         miss = node < 0
         if bool(miss.any()):
             sc = scan[:, None].expand(miss.shape)[miss]
-            node[miss] = pk.nearest_nodes(sc, points[miss][:, None], self.floor_tol_m)[0][:, 0]
+            # the misses repeat (an episode's goal every step, the 0-filled slots of dead ghosts): search each
+            # distinct (scan, point) once and remember it (the graphs never change, nearest_nodes is per point).
+            # Distinct points are found by their 1 cm key; a point that shares a key without being bit-equal to the
+            # key's first point is searched on its own.
+            pts = points[miss].float()
+            keys = _position_keys(sc, pts)
+            uk, inv = torch.unique(keys, return_inverse=True)
+            first = torch.full((uk.numel(),), pts.shape[0], dtype=torch.long).scatter_reduce(
+                0, inv, torch.arange(pts.shape[0]), "amin")
+            rep_sc, rep = sc[first], pts[first]
+            cache = self._miss_cache
+            ckeys = [(s_, *p_) for s_, p_ in zip(rep_sc.tolist(), rep.tolist())]
+            found = [cache.get(k) for k in ckeys]
+            todo = [i for i, f in enumerate(found) if f is None]
+            if todo:
+                t = torch.as_tensor(todo)
+                new = pk.nearest_nodes(rep_sc[t], rep[t, None], self.floor_tol_m)[0][:, 0].tolist()
+                if len(cache) > 200_000:
+                    cache.clear()
+                for i, n in zip(todo, new):
+                    found[i] = n
+                    cache[ckeys[i]] = n
+            out = torch.as_tensor(found, dtype=torch.long)[inv]
+            odd = (pts != rep[inv]).any(1)
+            if bool(odd.any()):
+                out[odd] = pk.nearest_nodes(sc[odd], pts[odd][:, None], self.floor_tol_m)[0][:, 0]
+            node[miss] = out
         return node
 
     def shortest_path(self, idx: int, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

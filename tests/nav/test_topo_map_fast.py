@@ -1,0 +1,151 @@
+"""The cropped ``TopoMap.distances`` against the original full-size computation, on random maps (exact)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from etp_rl.nav.topo_map import INF, TopoMap, floyd_warshall
+
+
+def _reference_distances(m: TopoMap, rows: torch.Tensor) -> dict[str, torch.Tensor]:
+    """``TopoMap.distances`` as first written (all Nv pivots, full [K,Nv,Nv,Ng] tensors)."""
+    sp, hops = floyd_warshall(m.adj[rows])
+    alive = m.g_alive[rows]
+    gpos = m.ghost_pos[rows]
+    fd = torch.cdist(gpos, m.vis_pos[rows])
+    fd = torch.where(m.g_front[rows] & alive[..., None], fd, INF)
+    tot = sp[:, :, :, None] + fd.transpose(1, 2)[:, None, :, :]
+    vg, vg_front = tot.min(2)
+    gg = (fd[:, :, :, None] + vg[:, None, :, :]).amin(2)
+    gg = gg.masked_fill(torch.eye(m.Ng, dtype=torch.bool) & alive[:, :, None], 0.0)
+    return {"sp": sp, "hops": hops, "front_d": fd, "vg": vg, "vg_front": vg_front, "gg": gg}
+
+
+def _random_walks(B: int, steps: int, seed: int, Nv: int = 12, Ng: int = 24):
+    """B maps grown by a random walk over a coarse lattice (many equal-length paths: ties in every min)."""
+    g = torch.Generator().manual_seed(seed)
+    m = TopoMap(B, Nv, Ng, 4)
+    idx = torch.arange(B)
+    pos = torch.zeros(B, 3)
+    node = m.add_node(idx, pos, torch.ones(B, dtype=torch.long), torch.full((B,), -1))
+    for t in range(steps):
+        C = 5
+        ang = torch.randint(0, 8, (B, C), generator=g).float() * (torch.pi / 4)
+        dist = torch.randint(1, 4, (B, C), generator=g).float() * 0.5 + 0.5
+        cpos = pos[:, None] + torch.stack([dist * ang.sin(), torch.zeros(B, C), dist * ang.cos()], -1)
+        mask = torch.rand(B, C, generator=g) < 0.8
+        m.add_candidates(idx, node, cpos, torch.randint(0, 12, (B, C), generator=g), mask, generator=g)
+        yield m, t
+        alive = m.g_alive
+        if not bool(alive.any(1).all()) or t == steps - 1:
+            return
+        ghost = torch.multinomial(alive.float(), 1, generator=g).squeeze(1)
+        gpos = m.ghost_pos[idx, ghost]
+        fd = torch.where(m.g_front[idx, ghost], (m.vis_pos - gpos[:, None]).norm(dim=-1), INF)
+        front = fd.argmin(1)
+        m.consume(idx, ghost)
+        pos = gpos
+        node = m.add_node(idx, pos, torch.full((B,), t + 2), front)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cropped_distances_equal_full(seed: int) -> None:
+    checked = 0
+    for m, t in _random_walks(B=6, steps=11, seed=seed):
+        for rows in (torch.arange(6), torch.tensor([4, 1]), torch.tensor([2])):
+            got, want = m.distances(rows), _reference_distances(m, rows)
+            for k in want:
+                assert torch.equal(got[k], want[k]), (k, t)
+            checked += 1
+    assert checked >= 9
+
+
+def _reference_add_candidates(m: TopoMap, idx, node, cand_pos, cand_view, cand_mask, generator) -> None:
+    """``TopoMap.add_candidates`` as first written (one pass per candidate slot for all three rules)."""
+    cand_real = cand_pos
+    K, C = cand_mask.shape
+    ar_v = torch.arange(m.Nv)
+    m.view_cand[idx[:, None].expand(K, C)[cand_mask], node[:, None].expand(K, C)[cand_mask],
+                cand_view[cand_mask]] = True
+    for c in range(C):
+        valid = cand_mask[:, c]
+        if not bool(valid.any()):
+            continue
+        i, n, p = idx[valid], node[valid], cand_pos[valid, c]
+        real, view = cand_real[valid, c], cand_view[valid, c]
+        vmask = (ar_v[None] < m.vis_n[i, None]) & (ar_v[None] != n[:, None])
+        dv = torch.where(vmask, (m.vis_pos[i] - p[:, None]).norm(dim=-1), INF)
+        dvmin, vj = dv.min(1)
+        near_v = dvmin < m.radius
+        if bool(near_v.any()):
+            ii, nn, jj = i[near_v], n[near_v], vj[near_v]
+            w = (m.vis_pos[ii, nn] - m.vis_pos[ii, jj]).norm(dim=-1)
+            w = torch.minimum(w, m.adj[ii, nn, jj])
+            m.adj[ii, nn, jj] = w
+            m.adj[ii, jj, nn] = w
+        rest = ~near_v
+        gpos = m.ghost_pos[i]
+        dg = torch.where(m.g_alive[i], (gpos - p[:, None]).norm(dim=-1), INF)
+        dgmin, gj = dg.min(1)
+        merge = rest & (dgmin < m.radius)
+        if bool(merge.any()):
+            m._observe(i[merge], gj[merge], n[merge], view[merge], p[merge], real[merge], generator)
+        new = rest & ~merge
+        if bool(new.any()):
+            ii = i[new]
+            free = ~m.g_alive[ii]
+            has = free.any(1)
+            m.overflow[ii[~has]] += 1
+            slot = free.float().argmax(1)
+            ii, slot = ii[has], slot[has]
+            sel = new.nonzero().squeeze(1)[has]
+            m.g_alive[ii, slot] = True
+            m.g_sum[ii, slot] = 0
+            m.g_cnt[ii, slot] = 0
+            m.g_obs[ii, slot] = -1
+            m.g_front[ii, slot] = False
+            m._observe(ii, slot, n[sel], view[sel], p[sel], real[sel], generator)
+
+
+_STATE = ("vis_pos", "vis_n", "adj", "view_cand", "g_alive", "g_sum", "g_cnt", "g_real", "g_obs", "g_front",
+          "overflow")
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_add_candidates_equals_reference(seed: int) -> None:
+    """Same map state and the same generator stream as the per-slot original, incl. ghost overflow (Ng small)."""
+    g = torch.Generator().manual_seed(seed)
+    B, Nv, Ng = 5, 10, 7
+    maps = [TopoMap(B, Nv, Ng, 3), TopoMap(B, Nv, Ng, 3)]
+    gens = [torch.Generator().manual_seed(seed + 100), torch.Generator().manual_seed(seed + 100)]
+    idx = torch.arange(B)
+    pos = torch.zeros(B, 3)
+    node = [m.add_node(idx, pos, torch.ones(B, dtype=torch.long), torch.full((B,), -1)) for m in maps][0]
+    for t in range(8):
+        C = 6
+        ang = torch.randint(0, 8, (B, C), generator=g).float() * (torch.pi / 4)
+        dist = torch.randint(0, 5, (B, C), generator=g).float() * 0.4 + 0.2
+        cpos = pos[:, None] + torch.stack([dist * ang.sin(), torch.zeros(B, C), dist * ang.cos()], -1)
+        view = torch.randint(0, 12, (B, C), generator=g)
+        mask = torch.rand(B, C, generator=g) < 0.85
+        maps[0].add_candidates(idx, node, cpos, view, mask, generator=gens[0])
+        _reference_add_candidates(maps[1], idx, node, cpos, view, mask, gens[1])
+        for k in _STATE:
+            assert torch.equal(getattr(maps[0], k), getattr(maps[1], k)), (k, t)
+        assert torch.equal(torch.rand(3, generator=gens[0]), torch.rand(3, generator=gens[1]))
+        alive = maps[0].g_alive
+        if not bool(alive.any(1).all()) or t == 7:
+            break
+        ghost = torch.multinomial(alive.float(), 1, generator=g).squeeze(1)
+        gpos = maps[0].ghost_pos[idx, ghost]
+        front = torch.where(maps[0].g_front[idx, ghost], (maps[0].vis_pos - gpos[:, None]).norm(dim=-1), INF).argmin(1)
+        for m in maps:
+            m.consume(idx, ghost)
+        pos = gpos
+        node = [m.add_node(idx, pos, torch.full((B,), t + 2), front) for m in maps][0]
+    assert int(maps[0].overflow.sum()) > 0  # the overflow path was exercised
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])
