@@ -127,7 +127,8 @@ class MappingReport:
             a = getattr(self, name)
             if a is not None and a.size:
                 q = np.percentile(np.abs(a) if name == "point_dy" else a, [50, 90, 99, 100])
-                out[name] = {"mean": float(np.mean(a)), "p50": q[0], "p90": q[1], "p99": q[2], "max": q[3]}
+                out[name] = {"mean": round(float(np.mean(a)), 4), **{k: round(float(v), 4) for k, v in
+                                                                      zip(("p50", "p90", "p99", "max"), q)}}
         for name in ("start_match", "path_match"):
             if getattr(self, name) is not None:
                 out[name] = float(getattr(self, name))
