@@ -279,11 +279,12 @@ class TopoNavEnv(EnvBase):
         self.rgb_buf[idx] = 0
         self.depth_buf[idx] = 0
         self.finished[idx] = False
-        self._observe(idx, front=torch.full_like(idx, -1))
+        self._observe(idx, front=torch.full_like(idx, -1), start=True)
 
     # ------------------------------------------------------------------------------------------------ observe
-    def _observe(self, idx: torch.Tensor, front: torch.Tensor) -> None:
-        """New visited node at the agents' poses, candidates into the map, refreshed observation rows ``idx``."""
+    def _observe(self, idx: torch.Tensor, front: torch.Tensor, start: bool = False) -> None:
+        """New visited node at the agents' poses, candidates into the map, refreshed observation rows ``idx``
+        (``start``: the first node of new episodes)."""
         t = self.timings
         sim = self.sim
         t0 = time.perf_counter()
@@ -309,10 +310,12 @@ class TopoNavEnv(EnvBase):
         t["perception"] += t2 - t1
         t["waypoints"] += t3 - t2
         t["map"] += t4 - t3
-        self._refresh_obs(idx)
+        self._refresh_obs(idx, node, start)
 
-    def _refresh_obs(self, idx: torch.Tensor) -> None:
-        """Rebuild rows ``idx`` of the cached observation (graph features, masks, expert)."""
+    def _refresh_obs(self, idx: torch.Tensor, node: torch.Tensor, start: bool) -> None:
+        """Rebuild rows ``idx`` of the cached observation (graph features, masks, expert). Only ``start`` rows
+        (new episodes) rewrite the per-episode keys and the whole feature rows; otherwise the features of the new
+        visited slot ``node`` [K] are the only part of them that changed."""
         t0 = time.perf_counter()
         d = self.dims
         B, Nv = self.batch_size[0], d.max_visited
@@ -332,13 +335,16 @@ class TopoNavEnv(EnvBase):
         amask[:, 1 + Nv:] &= ~last[:, None]
         t2 = time.perf_counter()
         rows = {
-            INPUT_IDS: E.input_ids[ep], ATTENTION_MASK: E.attention_mask[ep], TASK_ID: E.task_id[ep],
-            RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx],
             VIEW_CAND: self.map.view_cand[idx], GHOST_OBS: self.map.g_obs[idx],
             POS_FTS: f["pos_fts"], PAIR_DIST: f["pair_dist"], STEP_IDS: f["step_ids"], NODE_MASK: f["node_mask"],
             CURRENT_NODE: cur + 1, ACTION_MASK: amask, EXPERT_ACTION: expert,
-            EPISODE_ID: self.ids[idx, 0], GROUP_ID: self.ids[idx, 1], DATASET_INDEX: self.ids[idx, 2],
         }
+        if start or self._obs is None:
+            rows.update({
+                INPUT_IDS: E.input_ids[ep], ATTENTION_MASK: E.attention_mask[ep], TASK_ID: E.task_id[ep],
+                RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx],
+                EPISODE_ID: self.ids[idx, 0], GROUP_ID: self.ids[idx, 1], DATASET_INDEX: self.ids[idx, 2],
+            })
         if self._obs is None:
             if idx.numel() != B:
                 raise RuntimeError("the first observation must cover every row")
@@ -348,6 +354,9 @@ class TopoNavEnv(EnvBase):
             obs = self._obs
             for k, v in rows.items():
                 obs.get(k)[idx] = v
+            if not start:
+                obs.get(RGB_FEATS)[idx, node] = self.rgb_buf[idx, node]
+                obs.get(DEPTH_FEATS)[idx, node] = self.depth_buf[idx, node]
             mt = obs.get("metrics")
             for k in METRIC_KEYS:
                 mt.get(k)[idx] = 0.0

@@ -93,11 +93,14 @@ class Expert:
             goal: [K,3]; ghost_real: [K,Ng,3]; ghost_alive: [K,Ng]; ghost_path: [K,Ng] graph distance from the
             current node to each ghost (for ``path_plus_goal``); subgoal: [K,3] (``rxr`` mode).
         """
-        d_agent = sim.geodesic_distance(idx, sim.positions[idx][:, None], goal)[:, 0]  # [K]
-        target = goal if self.mode == "r2r" else subgoal
-        if target is None:
-            raise ValueError("Expert(mode='rxr') needs the sub-goal")
-        dg = sim.geodesic_distance(idx, ghost_real, target)  # [K,Ng]
+        if self.mode == "r2r":  # one query for the agent and its ghosts (geodesics are per point)
+            d = sim.geodesic_distance(idx, torch.cat([sim.positions[idx][:, None], ghost_real], 1), goal)
+            d_agent, dg = d[:, 0], d[:, 1:]  # [K], [K,Ng]
+        else:
+            if subgoal is None:
+                raise ValueError("Expert(mode='rxr') needs the sub-goal")
+            d_agent = sim.geodesic_distance(idx, sim.positions[idx][:, None], goal)[:, 0]
+            dg = sim.geodesic_distance(idx, ghost_real, subgoal)
         if self.expert_cost == "path_plus_goal":
             if ghost_path is None:
                 raise ValueError("expert_cost='path_plus_goal' needs ghost_path")
