@@ -78,5 +78,30 @@ def test_subgoal_tracker_advances_monotonically():
     assert tr.update(sim, torch.arange(1)).tolist() == [[8.0, 0, -1]] and tr.progress.tolist() == [5]
 
 
+def test_record_segments_equals_point_by_point_records():
+    """Batched segment recording == one record() per point (zero-length segments, tiny steps, path overflow)."""
+    g = torch.Generator().manual_seed(0)
+    K, T = 6, 12
+    recs = [PathRecorder(K, T), PathRecorder(K, T)]
+    for r in recs:
+        r.reset(torch.arange(K), torch.zeros(K, 3))
+    for _ in range(5):
+        idx = torch.tensor([0, 2, 3, 4, 5])
+        a = recs[0].path[idx, recs[0].lengths[idx] - 1].clone()
+        b = a + torch.randn(len(idx), 3, generator=g) * torch.tensor([1.0, 0.0, 1.0])
+        b[1] = a[1]  # no move
+        b[2] = a[2] + 0.0015  # points closer than 1 mm apart
+        n = torch.ceil((b - a).norm(dim=-1) / 0.25).long().clamp(min=1)
+        n[2] = 3
+        recs[0].record_segments(idx, a, b, n)
+        for s in range(1, int(n.max()) + 1):
+            act = n >= s
+            t = (s / n[act].float()).clamp(max=1.0)[:, None]
+            recs[1].record(idx[act], a[act] + t * (b[act] - a[act]))
+        for k in ("path", "lengths", "overflowed", "collided"):
+            assert torch.equal(getattr(recs[0], k), getattr(recs[1], k)), k
+    assert int(recs[0].overflowed.sum()) > 0
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -64,6 +64,36 @@ class PathRecorder:
         self.lengths[i] = (slot + 1).clamp_max(self.max_len)
 
 
+    def record_segments(self, idx: torch.Tensor, a: torch.Tensor, b: torch.Tensor, n: torch.Tensor) -> None:
+        """Record the points ``a + (s/n)(b − a)``, s = 1..n, of straight segments ``a``→``b`` [K,3] (``n`` [K] ≥ 1).
+
+        Same result as calling :meth:`record` once per s (batched over the agents that have an s-th point);
+        done in one write for the agents whose points all move by > 1 mm and fit the path, the rest point by point.
+        """
+        if not idx.numel():
+            return
+        S = int(n.max())
+        s = torch.arange(1, S + 1, dtype=torch.float32)
+        t = (n.float().reciprocal()[:, None] * s[None]).clamp(max=1.0)[..., None]  # what `s / n` computes
+        pts = a[:, None] + t * (b - a)[:, None]  # [K,S,3]
+        valid = s[None] <= n[:, None]
+        last = self.path[idx, self.lengths[idx] - 1]
+        prev = torch.cat([last[:, None], pts[:, :-1]], 1)
+        moved = (pts - prev).norm(dim=-1) > 1e-3
+        bulk = (moved | ~valid).all(1) & (self.lengths[idx] + n <= self.max_len)
+        if bool(bulk.any()):
+            k, j = (valid & bulk[:, None]).nonzero(as_tuple=True)
+            i = idx[k]
+            self.path[i, self.lengths[i] + j] = pts[k, j]
+            self.lengths[idx[bulk]] += n[bulk]
+        rest = ~bulk
+        if bool(rest.any()):
+            ir, pr, nr = idx[rest], pts[rest], n[rest]
+            for j in range(int(nr.max())):
+                act = nr > j
+                self.record(ir[act], pr[act, j])
+
+
 def turn_plan(pos: torch.Tensor, yaw: torch.Tensor, target: torch.Tensor, turn_deg: float, step_m: float
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(n_turns [K], turn action [K] (LEFT/RIGHT), n_forward [K]) to reach ``target`` [K,3] from ``pos``/``yaw``."""

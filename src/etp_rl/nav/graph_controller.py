@@ -66,10 +66,7 @@ class GraphController:
         self.num_low_level_steps += int(moved.sum())
         seg = (b - a).norm(dim=-1)
         n = torch.ceil(seg / self.record_step_m).long().clamp(min=1)  # points per segment, end included
-        for s in range(1, int(n.max()) + 1 if n.numel() else 1):
-            act = n >= s
-            t = (s / n[act].float()).clamp(max=1.0)[:, None]
-            self.recorder.record(idx[act], a[act] + t * (b[act] - a[act]))
+        self.recorder.record_segments(idx, a, b, n)
 
     def single_step_control(self, idx: torch.Tensor, target: torch.Tensor,
                             generator: torch.Generator | None = None) -> None:
