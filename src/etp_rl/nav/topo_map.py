@@ -158,7 +158,8 @@ class TopoMap:
             self.adj[ii, nn, jj] = w
             self.adj[ii, jj, nn] = w
         rest_all = cand_mask & ~near_v
-        for c in range(C):  # <= 5 candidates in slot order, batched over K (ghosts change from one to the next)
+        for c in range(C):  # candidates in slot order, batched over K (ghosts change from one to the next; the
+            # reservoir draws of one slot are taken together, so the slots cannot be packed per map)
             rest = rest_all[:, c]
             if not bool(rest.any()):
                 continue
