@@ -181,6 +181,24 @@ def test_bf16_autocast_close_to_fp32():
     assert (l16[fin] - l32[fin]).abs().max() < 0.05
 
 
+def test_bf16_autocast_training_gradients_close_to_fp32():
+    """Autocast with grad (the fp32 attention core path of ``layers.sdpa``): logits and gradients ~ fp32."""
+    p = tiny_planner().eval()
+    td = obs(4, seed=8)
+    grads, outs = {}, {}
+    for on in (False, True):
+        p.zero_grad(set_to_none=True)
+        p.cfg.autocast_bf16 = on
+        outs[on] = p(td)
+        fin = torch.isfinite(outs[on])
+        outs[on][fin].logsumexp(0).backward()
+        grads[on] = torch.cat([q.grad.flatten() for q in p.parameters() if q.grad is not None])
+    p.cfg.autocast_bf16 = False
+    fin = torch.isfinite(outs[False])
+    assert (outs[True][fin] - outs[False][fin]).abs().max() < 0.05
+    assert torch.nn.functional.cosine_similarity(grads[True], grads[False], dim=0) > 0.99
+
+
 def test_bf16_inference_weight_copy():
     """bf16_inference: no-grad calls use a bf16 weight copy (cast once, refreshed on update); grad calls stay fp32."""
     p = tiny_planner().eval()

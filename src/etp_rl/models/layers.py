@@ -19,6 +19,7 @@ __all__ = [
     "Packing",
     "PreLNLayer",
     "additive_key_mask",
+    "sdpa",
 ]
 
 
@@ -26,6 +27,25 @@ def additive_key_mask(key_mask: torch.Tensor, dtype: torch.dtype = torch.float32
     """[B, Lk] bool (True = real) -> [B, 1, 1, Lk] additive mask (0 real, -inf padding)."""
     out = torch.zeros(key_mask.shape, dtype=dtype, device=key_mask.device)
     return out.masked_fill(~key_mask, float("-inf"))[:, None, None, :]
+
+
+def sdpa(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None, dropout_p: float
+         ) -> torch.Tensor:
+    """``scaled_dot_product_attention`` [B,h,Lq,d] with the additive mask cast to the query dtype.
+
+    Under bf16 autocast with autograd on CPU, the core runs in float32 on the bf16-rounded q/k/v: torch's CPU
+    flash-attention *backward* in bf16 is 7-10x slower than in fp32 (measured, torch 2.13), which made bf16
+    training slower than it should be. Grad-free bf16 calls keep the bf16 kernel (fast forward, AMX).
+    """
+    if q.dtype == torch.bfloat16 and q.device.type == "cpu" and torch.is_grad_enabled() and (
+            q.requires_grad or k.requires_grad or v.requires_grad):
+        with torch.autocast("cpu", enabled=False):  # else autocast casts the fp32 inputs back to bf16
+            out = F.scaled_dot_product_attention(q.float(), k.float(), v.float(),
+                                                 attn_mask=None if mask is None else mask.float(), dropout_p=dropout_p)
+        return out.to(q.dtype)
+    if mask is not None and mask.dtype != q.dtype:
+        mask = mask.to(q.dtype)  # autocast: SDPA wants the mask in the query dtype
+    return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout_p)
 
 
 class Packing:
@@ -88,10 +108,7 @@ class MultiHeadAttention(nn.Module):
 
     def forward(self, q_in: torch.Tensor, kv_in: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         q, k, v = self._split(self.query(q_in)), self._split(self.key(kv_in)), self._split(self.value(kv_in))
-        if mask is not None and mask.dtype != q.dtype:
-            mask = mask.to(q.dtype)  # autocast: SDPA wants the mask in the query dtype
-        p = self.attn_dropout if self.training else 0.0
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
+        out = sdpa(q, k, v, mask, self.attn_dropout if self.training else 0.0)
         B, h, L, d = out.shape
         return out.transpose(1, 2).reshape(B, L, h * d)
 
@@ -103,10 +120,7 @@ class MultiHeadAttention(nn.Module):
         """
         h = self.num_heads
         q, k, v = q_pk.heads(self.query(qp), h), kv_pk.heads(self.key(kvp), h), kv_pk.heads(self.value(kvp), h)
-        if mask is not None and mask.dtype != q.dtype:
-            mask = mask.to(q.dtype)
-        p = self.attn_dropout if self.training else 0.0
-        return q_pk.from_heads(F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p))
+        return q_pk.from_heads(sdpa(q, k, v, mask, self.attn_dropout if self.training else 0.0))
 
 
 class FeedForward(nn.Module):
