@@ -2,7 +2,7 @@
 
 Sections (each prints a table; ``--json`` saves everything):
 
-1. ``speed`` / ``memory``: graphs/s and peak torch allocation of forward (text encode + navigation) and forward+backward, for
+1. ``speed`` / ``memory`` (``speed_bf16``: forward only, both sides on bf16 weights): graphs/s and peak torch allocation of forward (text encode + navigation) and forward+backward, for
    the chosen configs at B in ``--batches``, with 10-40 real nodes and 80-150 real text tokens per sample,
    against a per-sample loop (B=1 calls on unpadded inputs, Python loops over nodes for node features) checked
    equal to the batched logits.
@@ -110,6 +110,7 @@ def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
     gathered with Python loops (as in the reference's map code). Returns [B,N] logits like ``ETPPlanner``."""
     B, N = td[NODE_MASK].shape
     Nv = td[RGB_FEATS].shape[1]
+    dt = p.pano_encoder.rgb_linear.weight.dtype  # fp32, or bf16 for a bf16 copy of the planner
     type_row = p.text_encoder.embeddings.token_type_embeddings.weight[1]
     rows = []
     for b in range(B):
@@ -124,8 +125,8 @@ def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
         toks = {}
         for v in range(Nv):
             if nm[1 + v]:
-                t = p.pano_encoder(td[RGB_FEATS][b, v][None], td[DEPTH_FEATS][b, v][None], p.view_angles,
-                                   td[VIEW_CAND][b, v][None], type_row)[0]
+                t = p.pano_encoder(td[RGB_FEATS][b, v][None].to(dt), td[DEPTH_FEATS][b, v][None].to(dt),
+                                   p.view_angles.to(dt), td[VIEW_CAND][b, v][None], type_row)[0]
                 toks[v] = t
                 feats.append(t.mean(0))
         for gi in range(td[GHOST_OBS].shape[1]):
@@ -135,13 +136,13 @@ def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
         real = [i for i in range(N) if nm[i]]
         img = torch.stack(feats)[None]
         graph = p.dpft.embed(img, td[STEP_IDS][b, real][None], task, torch.ones(1, len(real), dtype=torch.bool),
-                             td[POS_FTS][b, real][None])
-        pd = td[PAIR_DIST][b][real][:, real]
+                             td[POS_FTS][b, real][None].to(dt))
+        pd = td[PAIR_DIST][b][real][:, real].to(dt)
         bias = p.dpft.sprel_linear(pd[..., None]).squeeze(-1)[None, None]
         for layer in p.dpft.layers:
             x, graph = layer(x, graph, None, None, bias)
         refined = p.refine(graph, x, None)
-        logit = p.sap_head(torch.cat([graph, refined], -1))[0]
+        logit = p.sap_head(torch.cat([graph, refined], -1))[0].float()
         row = logit.new_full((N,), float("-inf"))
         row[real] = logit
         rows.append(row.masked_fill(~td[ACTION_MASK][b], float("-inf")))
@@ -153,6 +154,49 @@ def nll(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 # ----------------------------------------------------------------------------- sections
+def bench_speed_bf16(names, batches, reps, reps_paper, check_b=4):
+    """Forward only, both sides in bf16 weights: batched ``bf16_inference`` vs the per-sample loop on a bf16
+    copy of the same weights (same precision on both sides; their logits agree only to bf16 rounding)."""
+    rows = []
+    for name in names:
+        cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False,
+                       bf16_inference=True)
+        torch.manual_seed(0)
+        p = ETPPlanner(cfg).eval()
+        p16 = copy.deepcopy(p).to(torch.bfloat16)
+        r = reps_paper if name == "paper" else reps
+        td = make_batch(cfg, check_b, seed=1)
+        with torch.no_grad():
+            a, b, c = p(td), per_sample_logits(p16, td), per_sample_logits(p, td)
+        fin = torch.isfinite(a)
+        res0 = {"err_bf16_batched_vs_ps": float((a[fin] - b[fin]).abs().max()),
+                "err_bf16_batched_vs_fp32": float((a[fin] - c[fin]).abs().max())}
+        for B in batches:
+            td = make_batch(cfg, B, seed=2 + B)
+
+            def fwd_batched():
+                with torch.no_grad():
+                    p(td)
+
+            def fwd_single():
+                with torch.no_grad():
+                    per_sample_logits(p16, td)
+
+            def fwd_single_fp32():
+                with torch.no_grad():
+                    per_sample_logits(p, td)
+
+            res = {"config": name, "B": B, "precision": "bf16w", **res0}
+            for key, v in timed({"fwd": fwd_batched, "fwd_ps": fwd_single, "fwd_ps_fp32": fwd_single_fp32},
+                                r).items():
+                res[key + "_ms"], res[key + "_median_ms"] = v["min_ms"], v["median_ms"]
+            res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
+            res["fwd_ratio_vs_fp32_ps"] = res["fwd_ps_fp32_ms"] / res["fwd_ms"]
+            print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
+            rows.append(res)
+    return rows
+
+
 def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
     rows = []
     for name in names:
@@ -371,6 +415,8 @@ def main() -> None:
     t0 = time.time()
     if "speed" in args.sections:
         out["speed"] = bench_speed(args.configs, args.batches, args.reps, args.reps_paper)
+    if "speed_bf16" in args.sections:
+        out["speed_bf16"] = bench_speed_bf16(args.configs, args.batches, args.reps, args.reps_paper)
     if "memory" in args.sections:
         out["memory"] = bench_speed(args.configs, args.batches, 0, 0, memory_only=True)
     if "padding" in args.sections:
