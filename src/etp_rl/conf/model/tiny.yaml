@@ -27,3 +27,4 @@ dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode
 text_cache: true           # reuse text embeddings across an episode's steps when grad is off
 text_packing: true         # text layers compute on real tokens only (false: padded, as the reference)
 autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)
+bf16_inference: false      # grad-free calls (rollouts, evaluation) on a cached bf16 weight copy
