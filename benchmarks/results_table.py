@@ -27,7 +27,9 @@ ABLATIONS = {
     "GRPO, no frozen dropout": ["rft.dropout_in_frozen=false"],
     "GRPO, temperature 1.5": ["rft.temperature=1.5"],
     "GRPO, mu = 2": ["rft.update_epochs=2"],
+    "GRPO, rft=improved": ["rft=improved"],  # ours: no dropout in sampling or frozen parts, exact KL, ...
 }
+SHUFFLED = ("GRPO, rft=improved",)  # variants also evaluated with shuffled instructions
 KEYS = (("NE", "distance_to_goal"), ("OSR", "oracle_success"), ("SR", "success"), ("SPL", "spl"),
         ("nDTW", "ndtw"), ("SDTW", "sdtw"))
 
@@ -50,12 +52,21 @@ def _eval(d: Path, ckpt: Path, common: list[str], seed: int, *extra: str) -> dic
     return json.loads((d / "metrics.json").read_text())
 
 
-def _ablation(d: Path, name: str, overrides: list[str], common: list[str], seed: int, eval_extra: list[str]) -> dict:
-    a = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", ""))
+def _abl_dir(d: Path, name: str) -> Path:
+    return d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", ""))
+
+
+def _ablation(d: Path, name: str, overrides: list[str], common: list[str], seed: int, eval_extra: list[str]
+              ) -> dict[str, dict]:
+    a = _abl_dir(d, name)
     if not (a / "checkpoints" / "best.pt").exists():
         _train(["stage=rft", f"init_from={d / 'sft'}", f"seed={seed}", f"hydra.run.dir={a}", *common, *overrides],
                a / "log.txt")
-    return _eval(a / "eval", a, common, seed, *eval_extra)
+    rows = {name: _eval(a / "eval", a, common, seed, *eval_extra)}
+    if name in SHUFFLED:
+        rows[f"{name}, shuffled instructions"] = _eval(a / "eval_shuffled", a, common, seed,
+                                                       "eval.shuffle_instructions=true", *eval_extra)
+    return rows
 
 
 def run_seed(seed: int, out: Path, common: list[str], ablations: bool, eval_extra: list[str]) -> dict[str, dict]:
@@ -83,8 +94,8 @@ def run_seed(seed: int, out: Path, common: list[str], ablations: bool, eval_extr
         rows = {"pretrain-only": res["pretrain"], "DAgger SFT": res["sft"], "GRPO RFT": res["rft"]}
         rows["GRPO RFT, shuffled instructions"] = _eval(d / "eval_rft_shuffled", d / "rft", common, seed,
                                                         "eval.shuffle_instructions=true", *eval_extra)
-        for n, fut in abl_futs.items():
-            rows[n] = fut.result()
+        for fut in abl_futs.values():
+            rows |= fut.result()
     print(f"seed {seed} done in {time.time() - t0:.0f} s", flush=True)
     return rows
 
@@ -101,9 +112,10 @@ def collect(out: Path, seeds: list[int]) -> dict[int, dict[str, dict]]:
             if f.exists():
                 rows[name] = json.loads(f.read_text())
         for name in ABLATIONS:
-            f = d / ("abl_" + name.split(", ")[1].replace(" ", "_").replace("=", "")) / "eval" / "metrics.json"
-            if f.exists():
-                rows[name] = json.loads(f.read_text())
+            for row, sub in ((name, "eval"), (f"{name}, shuffled instructions", "eval_shuffled")):
+                f = _abl_dir(d, name) / sub / "metrics.json"
+                if f.exists():
+                    rows[row] = json.loads(f.read_text())
         if rows:
             per_seed[seed] = rows
     return per_seed
