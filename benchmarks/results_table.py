@@ -92,6 +92,8 @@ def run_seed(seed: int, out: Path, common: list[str], ablations: bool, eval_extr
             abl_futs = {n: pool.submit(_ablation, d, n, ov, common, seed, eval_extra) for n, ov in ABLATIONS.items()}
         res = json.loads((d / "results.json").read_text())
         rows = {"pretrain-only": res["pretrain"], "DAgger SFT": res["sft"], "GRPO RFT": res["rft"]}
+        rows["DAgger SFT, shuffled instructions"] = _eval(d / "eval_sft_shuffled", d / "sft", common, seed,
+                                                          "eval.shuffle_instructions=true", *eval_extra)
         rows["GRPO RFT, shuffled instructions"] = _eval(d / "eval_rft_shuffled", d / "rft", common, seed,
                                                         "eval.shuffle_instructions=true", *eval_extra)
         for fut in abl_futs.values():
@@ -106,7 +108,8 @@ def collect(out: Path, seeds: list[int]) -> dict[int, dict[str, dict]]:
     for seed in seeds:
         d = out / f"seed{seed}"
         rows: dict[str, dict] = {}
-        for name, sub in (("pretrain-only", "eval_pretrain"), ("DAgger SFT", "eval_sft"), ("GRPO RFT", "eval_rft"),
+        for name, sub in (("pretrain-only", "eval_pretrain"), ("DAgger SFT", "eval_sft"),
+                          ("DAgger SFT, shuffled instructions", "eval_sft_shuffled"), ("GRPO RFT", "eval_rft"),
                           ("GRPO RFT, shuffled instructions", "eval_rft_shuffled")):
             f = d / sub / "metrics.json"
             if f.exists():
@@ -164,6 +167,8 @@ def main() -> int:
     ap.add_argument("--out", default="runs/results_table")
     ap.add_argument("--ablation-seeds", type=int, nargs="*", default=None,
                     help="seeds that also run the GRPO ablations (default: all seeds)")
+    ap.add_argument("--ablations", nargs="*", default=None, choices=list(ABLATIONS),
+                    help="which GRPO variants the ablation seeds run (default: all)")
     ap.add_argument("--collect", action="store_true", help="only tabulate the finished runs under --out")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for every run (after --)")
     a = ap.parse_args()
@@ -173,6 +178,9 @@ def main() -> int:
         (out / "table.md").write_text(md)
         print(md)
         return 0
+    if a.ablations is not None:
+        for name in set(ABLATIONS) - set(a.ablations):
+            del ABLATIONS[name]
     common = ["num_threads=1", *a.overrides]
     with ThreadPoolExecutor(a.workers) as pool:
         abl = set(a.seeds if a.ablation_seeds is None else a.ablation_seeds)
