@@ -28,6 +28,7 @@ ABLATIONS = {
     "GRPO, temperature 1.5": ["rft.temperature=1.5"],
     "GRPO, mu = 2": ["rft.update_epochs=2"],
     "GRPO, rft=improved": ["rft=improved"],  # ours: no dropout in sampling or frozen parts, exact KL, ...
+    "GRPO, rft=improved 2x budget": ["rft=improved", "rft.num_iters=60", "rft.eval_every=15", "rft.eval_episodes=150"],
 }
 SHUFFLED = ("GRPO, rft=improved",)  # variants also evaluated with shuffled instructions
 KEYS = (("NE", "distance_to_goal"), ("OSR", "oracle_success"), ("SR", "success"), ("SPL", "spl"),
