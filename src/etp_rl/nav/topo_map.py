@@ -100,7 +100,11 @@ class TopoMap:
     @property
     def ghost_pos(self) -> torch.Tensor:
         """[B,Ng,3] mean position of every ghost slot (0 for dead slots)."""
-        return self.g_sum / self.g_cnt.clamp_min(1)[..., None]
+        return self.ghost_pos_of(slice(None))
+
+    def ghost_pos_of(self, rows) -> torch.Tensor:
+        """``ghost_pos`` of maps ``rows`` only ([K,Ng,3]; computes nothing for the other maps)."""
+        return self.g_sum[rows] / self.g_cnt[rows].clamp_min(1)[..., None]
 
     def add_node(self, idx: torch.Tensor, pos: torch.Tensor, step: torch.Tensor, front: torch.Tensor) -> torch.Tensor:
         """Append a visited node at ``pos`` [K,3] for maps ``idx`` [K], joined to ``front`` [K] (−1: none).
@@ -166,7 +170,7 @@ class TopoMap:
             i, n, p = idx[rest], node[rest], cand_pos[rest, c]
             real, view = cand_real[rest, c], cand_view[rest, c]
             # 2) near an alive ghost -> merge
-            gpos = self.g_sum[i] / self.g_cnt[i].clamp_min(1)[..., None]
+            gpos = self.ghost_pos_of(i)
             dg = torch.where(self.g_alive[i], (gpos - p[:, None]).norm(dim=-1), INF)
             dgmin, gj = dg.min(1)
             merge = dgmin < self.radius
@@ -242,7 +246,7 @@ class TopoMap:
         hops = sp.clone()
         sp[:, :n, :n] = sp_n
         hops[:, :n, :n] = hops_n
-        gpos = self.g_sum[r] / self.g_cnt[r].clamp_min(1)[..., None]
+        gpos = self.ghost_pos_of(r)
         fd = torch.cdist(gpos, self.vis_pos[r])  # [K,Ng,Nv] (full size: cdist's algorithm depends on the size)
         fd = torch.where(self.g_front[r] & alive[..., None], fd, INF)
         fd_n = fd[:, :G, :n]
@@ -277,7 +281,7 @@ class TopoMap:
         bi = torch.arange(B)
         vis_real = torch.arange(Nv)[None] < vis_n[:, None]
         g_real = self.g_alive[r]
-        pos = torch.cat([vis_pos, self.ghost_pos[r]], 1)  # [K,Nv+Ng,3]
+        pos = torch.cat([vis_pos, self.ghost_pos_of(r)], 1)  # [K,Nv+Ng,3]
         cpos = vis_pos[bi, cur]  # [K,3]
         delta = pos - cpos[:, None]
         dxz = delta[..., [0, 2]].norm(dim=-1)

@@ -28,6 +28,7 @@ from etp_rl.runtime.distributed import init_distributed
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
     "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "restore_training_state", "resume_or_init",
+    "derangement",
 ]
 
 log = logging.getLogger(__name__)
@@ -135,6 +136,20 @@ def _build_graph_env(c: Any, *, subset: str, seed: int, episode_filter, max_epis
         raise ValueError(f"no episodes left in r2r_graph split {c.split!r} after subset={subset!r}")
     return make_r2r_graph_env_from_config(c, worker_id=worker_id, num_workers=num_workers, seed=seed,
                                           episodes=eset.subset(keep))
+
+
+def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
+    """``src`` [n]: a seeded permutation with ``src[i] != i`` for all i (n >= 2), for shuffled-instruction controls.
+
+    Items are put in a random cycle and each takes the item ``shift`` places before it (any shift not a multiple
+    of n gives a derangement).
+    """
+    if n < 2:
+        raise ValueError(f"a derangement needs at least 2 items, got {n}")
+    order = torch.randperm(n, generator=torch.Generator().manual_seed(seed))
+    src = torch.empty(n, dtype=torch.long)
+    src[order] = order.roll(shift)
+    return src
 
 
 def build_planner(cfg: DictConfig, env: TopoNavEnv) -> ETPPlanner:

@@ -13,13 +13,14 @@ import logging
 from pathlib import Path
 from typing import Any
 
-import torch
 from omegaconf import DictConfig
 
 from etp_rl.models import make_actor
 from etp_rl.models.baselines import make_baseline
 from etp_rl.runtime import read_jsonl
-from etp_rl.stages.common import aggregate_rows, build_env, build_planner, evaluate, load_planner_weights, start_run
+from etp_rl.stages.common import (
+    aggregate_rows, build_env, build_planner, derangement, evaluate, load_planner_weights, start_run,
+)
 
 __all__ = ["run", "evaluate_checkpoint", "metrics_table"]
 
@@ -41,10 +42,7 @@ def metrics_table(rows: dict[str, dict[str, float]]) -> str:
 def _shuffled_instructions(env) -> None:
     """Give each episode another episode's instruction (a derangement; seeded), in place."""
     E = env.episodes
-    n = len(E)
-    order = torch.randperm(n, generator=torch.Generator().manual_seed(0))
-    src = torch.empty(n, dtype=torch.long)
-    src[order] = order.roll(1)  # episode order[i] takes order[i-1]'s instruction: nobody keeps its own
+    src = derangement(len(E), seed=0)
     for k in ("input_ids", "attention_mask", "task_id"):
         setattr(E, k, getattr(E, k)[src].clone())
 

@@ -16,8 +16,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from etp_rl.envs import TopoNavEnv
-from etp_rl.envs.contract import EXPERT_ACTION
+from etp_rl.envs.contract import ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS
 from etp_rl.models.baselines import ExpertPolicy
+from etp_rl.stages.common import derangement
 
 __all__ = ["ExpertSteps", "MixedSteps", "collect_expert_steps", "shuffle_instructions"]
 
@@ -54,13 +55,9 @@ def shuffle_instructions(data: ExpertSteps, *, seed: int = 0) -> ExpertSteps:
 
     SAP accuracy on this copy next to the true one tells whether the planner reads its instruction at all.
     """
-    from etp_rl.envs.contract import ATTENTION_MASK, INPUT_IDS
-
     if data.num_traj < 2:
         raise ValueError("shuffle_instructions needs at least 2 trajectories")
-    order = torch.randperm(data.num_traj, generator=torch.Generator().manual_seed(seed))
-    donor = torch.empty_like(order)
-    donor[order] = order.roll(-1)  # trajectory order[i] takes order[i + 1]'s text: nobody keeps its own
+    donor = derangement(data.num_traj, seed=seed, shift=-1)  # [num_traj] whose text each trajectory takes
     src = data._first[donor[data.traj]]  # [S] a step of the donor trajectory
     steps = data.steps.clone(False)
     for key in (INPUT_IDS, ATTENTION_MASK):
