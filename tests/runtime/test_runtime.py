@@ -44,6 +44,11 @@ def test_metrics_logger_resume_drops_later_rows(tmp_path):
     assert (tmp_path / "metrics.csv").read_text().count("\n") == 6  # header + 5 rows
     png = plot_curves(rows, ["train/loss"], tmp_path / "curve.png")
     assert png.stat().st_size > 1000
+    # a tuple shares one panel; keys no row has are dropped, and a panel left empty is not drawn (400 px a panel)
+    from PIL import Image
+
+    png = plot_curves(rows, [("train/loss", "inf", "absent"), ("absent",), "train/loss"], tmp_path / "grouped.png")
+    assert Image.open(png).size[0] == 2 * 400
 
 
 if __name__ == "__main__":

@@ -178,7 +178,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             bar.set_postfix(sap=f"{v['sap_acc']:.2f}", mlm=f"{v['mlm_acc']:.2f}")
         logger.log(row)
     rows = read_jsonl(logger.jsonl)
-    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", "val/sap_acc", "val/sap_acc_shuffled_text", "val/mlm_acc"],
+    plot_curves(rows, ["train/sap_loss", "train/mlm_loss", ("val/sap_acc", "val/sap_acc_shuffled_text"), "val/mlm_acc"],
                 ctx.run_dir / "curves.png", title="Pretraining (SAP + MLM)")
     summary = {"best_val_score": best, "run_dir": str(ctx.run_dir)}
     if p.report_split:
