@@ -23,6 +23,9 @@ class SimConfig:
     image_size: int = 64
     hfov_deg: float = 90.0
     depth_max_m: float = 10.0
+    renderer: str = "numba"
+    """House world panorama renderer (a ``HouseSim`` argument, not a ``SimSettings`` field): numba (fused kernel,
+    ~8x faster on CPU) | torch (eager torch); the same images (tests/sim/test_render_numba.py)."""
 
 
 @dataclass

@@ -55,7 +55,7 @@ def _house_world(cfg: EnvConfig, batch_size: int, split: str) -> World:
     from etp_rl.data.vlnce_files import load_split  # noqa: PLC0415
     from etp_rl.sim.house import HouseSim  # noqa: PLC0415  (backend chosen at run time)
 
-    sim = HouseSim(cfg.world, batch_size, make_sim_settings(cfg))
+    sim = HouseSim(cfg.world, batch_size, make_sim_settings(cfg), renderer=cfg.sim.renderer)
     root = sim.world.root / cfg.dataset
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no {cfg.dataset!r} episodes for house world {cfg.world!r}; generate them "

@@ -26,6 +26,7 @@ sim:
   image_size: 64        # square RGB-D views
   hfov_deg: 90.0
   depth_max_m: 10.0
+  renderer: numba       # numba (fused kernel, ~8x faster) | torch (eager); the same images
 perception:
   rgb_encoder: fast     # fast (fixed colour layout + histogram projection) | efficientnet_lite0 (ImageNet)
   rgb_dim: 128          # Fr; null keeps EfficientNet's 1280-d features

@@ -15,16 +15,19 @@ from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.motion import step_motion
 from etp_rl.sim.house.occupancy import OccupancyGrid, clearance_np, obstacle_rects, occupancy_grid
 from etp_rl.sim.house.render import render_panorama
+from etp_rl.sim.house.render_numba import render_panorama_numba
 from etp_rl.sim.house.scene import SceneBatch, SceneTensors, scene_tensors, stack_scenes
 from etp_rl.sim.house.world import World, load_world, parse_scene_id
 
-__all__ = ["HEATMAP_ANGLES", "HEATMAP_DISTANCES", "HouseAssets", "HouseSim"]
+__all__ = ["HEATMAP_ANGLES", "HEATMAP_DISTANCES", "RENDERERS", "HouseAssets", "HouseSim"]
 
 log = logging.getLogger(__name__)
 
 HEATMAP_ANGLES = 120  # 3-degree bins, clockwise from the agent heading
 HEATMAP_DISTANCES = 12  # (k + 1) * 0.25 m
 _HEATMAP_STEP_M = 0.05
+# panorama renderers, same signature and (checked: tests/sim/test_render_numba.py) the same images
+RENDERERS = {"numba": render_panorama_numba, "torch": render_panorama}
 
 
 @dataclass
@@ -52,6 +55,8 @@ class HouseSim(Simulator):
         batch_size: number of agent slots B.
         settings: agent/sensor settings (R2R-CE defaults; RxR-CE: ``turn_angle_deg=30, agent_radius_m=0.18,
             allow_sliding=False``).
+        renderer: ``"numba"`` (the fused kernel, ``render_numba``, default) or ``"torch"`` (eager torch,
+            ``render``); both give the same images, numba ~8x faster on CPU.
 
     Scene ids are ``"<world>/<house>"`` (``"house_default/h0042"``); ``world.scene_ids(split)`` lists them.
 
@@ -65,9 +70,14 @@ class HouseSim(Simulator):
         (torch.Size([2, 12, 3, 64, 64]), torch.Size([2, 12, 1, 64, 64]))
     """
 
-    def __init__(self, world: str = "house_default", batch_size: int = 1, settings: SimSettings | None = None) -> None:
+    def __init__(self, world: str = "house_default", batch_size: int = 1, settings: SimSettings | None = None,
+                 renderer: str = "numba") -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if renderer not in RENDERERS:
+            raise ValueError(f"HouseSim renderer={renderer!r}; choose one of {sorted(RENDERERS)}")
+        self.renderer = renderer
+        self._render = RENDERERS[renderer]
         self.settings = settings or SimSettings()
         self.batch_size = int(batch_size)
         self.world: World = load_world(world)
@@ -169,9 +179,9 @@ class HouseSim(Simulator):
     def panorama(self, idx: torch.Tensor, timings: dict[str, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         idx = self._idx(idx)
         s = self.settings
-        return render_panorama(self._batch.index(idx), self._pos[idx], self._yaw[idx], width=s.image_size,
-                               hfov_deg=s.hfov_deg, sensor_height_m=s.sensor_height_m, depth_min_m=s.depth_min_m,
-                               depth_max_m=s.depth_max_m, num_views=NUM_VIEWS, timings=timings)
+        return self._render(self._batch.index(idx), self._pos[idx], self._yaw[idx], width=s.image_size,
+                            hfov_deg=s.hfov_deg, sensor_height_m=s.sensor_height_m, depth_min_m=s.depth_min_m,
+                            depth_max_m=s.depth_max_m, num_views=NUM_VIEWS, timings=timings)
 
     def geodesic_distance(self, idx: torch.Tensor, points: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         idx = self._idx(idx)

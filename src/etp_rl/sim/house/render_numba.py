@@ -21,6 +21,9 @@ import time
 import numba
 import numpy as np
 import torch
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from etp_rl.sim.house.catalog import WALL_HEIGHT_M
 from etp_rl.sim.house.render import _NS, _SHADE_HI, _SHADE_LO, _rays, _shade_packed, _shaded_wall_table
@@ -30,6 +33,21 @@ from etp_rl.sim.house.textures import WALL_NA, WALL_NY, WALL_PERIOD_M
 __all__ = ["render_panorama_numba"]
 
 _F = np.float32
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """float32 ``a * b + c`` with one rounding (``llvm.fma``): torch's CPU ``addcmul(c, a, b)`` kernels are
+    compiled with FMA contraction, and the renderer's ``addcmul`` calls (wall texture row, floor texel, box face
+    heights) must round the same way for the images to match at face and texel edges."""
+    sig = types.float32(types.float32, types.float32, types.float32)
+
+    def codegen(context, builder, signature, args):
+        f32 = ir.FloatType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [f32], ir.FunctionType(f32, [f32, f32, f32]))
+        return builder.call(fn, args)
+
+    return sig, codegen
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
@@ -188,7 +206,7 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                 yk, sf_h, sft_h = yck[h], sfc[h], sft[h]
                 for w in range(W):
                     s_w = sw[w]
-                    yrow = hcky + yk * s_w
+                    yrow = _fma(yk, s_w, hcky)
                     if yrow >= zero and yrow < np.float32(WALL_NY):
                         t = min(max(_trunc(yrow), 0), WALL_NY - 1) + base[w]
                         colour[h, w] = wall_tab[min(max(t, 0), n_wall - 1)]
@@ -199,8 +217,8 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                             colour[h, w] = ceil_row[h]
                         else:
                             sf = min(sft_h, sfw[w])
-                            fi = _trunc(fox + dx[k, r0 + w] * sf)
-                            fj = _trunc(foz + dz[k, r0 + w] * sf)
+                            fi = _trunc(_fma(dx[k, r0 + w], sf, fox))
+                            fj = _trunc(_fma(dz[k, r0 + w], sf, foz))
                             t = fi * floor_nz + fj + frow
                             colour[h, w] = floor[min(max(t, 0), n_floor - 1)]
             # ---- partial boxes, far to near
@@ -218,8 +236,8 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                     lid_c = _shade(box_top[k, b], shl, f255)
                     for h in range(H):
                         y = yc[h]
-                        yf = hc + y * si
-                        yb = hc + y * so
+                        yf = _fma(y, si, hc)
+                        yb = _fma(y, so, hc)
                         if yf >= y0 and yf <= y1:
                             colour[h, w] = side
                             depth[h, w] = si
@@ -255,6 +273,8 @@ def render_panorama_numba(scene: SceneBatch, pos: torch.Tensor, yaw: torch.Tenso
     t0 = time.perf_counter()
     H = height or width
     K, V, W = pos.shape[0], num_views, width
+    if K == 0:
+        return torch.empty((0, V, 3, H, W), dtype=torch.uint8), torch.empty((0, V, 1, H, W), dtype=torch.float32)
     hc = float(sensor_height_m)
     dx, dz, f = _rays(yaw, width, hfov_deg, num_views)
     eps = 1e-9
@@ -278,16 +298,15 @@ def render_panorama_numba(scene: SceneBatch, pos: torch.Tensor, yaw: torch.Tenso
     rgb = np.empty((K, V, 3, H, W), np.uint8)
     depth = np.empty((K, V, 1, H, W), np.float32)
     t1 = time.perf_counter()
-    if K > 0:
-        _render_kernel(
-            _np(scene.boxes, f32), _np(scene.box_valid, np.bool_), _np(scene.rgb, i32), _np(scene.top, i32),
-            _np(scene.scene_row, i64), _np(scene.room_grid, i64).reshape(-1), _np(scene.grid_origin, f32),
-            _np(scene.room_type, i64), _np(scene.floor, i32).reshape(-1), _np(scene.floor_origin, f32),
-            _np(pos, f32), _np(dx, f32), _np(dz, f32), _np(ix, f32), _np(iz, f32), _np(yc, f32), _np(yck, f32),
-            _np(inv_yc, f32), _np(sfc, f32), _np(sft, f32), _np(ceil_row, i32), _np(wall_tab, i32),
-            nw, L, V, f32(scene.grid_cell), f32(scene.floor_texel), scene.floor.shape[1], scene.floor.shape[2],
-            scene.room_grid.shape[1], scene.room_grid.shape[2], num_types, f32(hc), f32(hcky.item()),
-            f32(depth_min_m), f32(depth_max_m), rgb, depth)
+    _render_kernel(
+        _np(scene.boxes, f32), _np(scene.box_valid, np.bool_), _np(scene.rgb, i32), _np(scene.top, i32),
+        _np(scene.scene_row, i64), _np(scene.room_grid, i64).reshape(-1), _np(scene.grid_origin, f32),
+        _np(scene.room_type, i64), _np(scene.floor, i32).reshape(-1), _np(scene.floor_origin, f32),
+        _np(pos, f32), _np(dx, f32), _np(dz, f32), _np(ix, f32), _np(iz, f32), _np(yc, f32), _np(yck, f32),
+        _np(inv_yc, f32), _np(sfc, f32), _np(sft, f32), _np(ceil_row, i32), _np(wall_tab, i32),
+        nw, L, V, f32(scene.grid_cell), f32(scene.floor_texel), scene.floor.shape[1], scene.floor.shape[2],
+        scene.room_grid.shape[1], scene.room_grid.shape[2], num_types, f32(hc), f32(hcky.item()),
+        f32(depth_min_m), f32(depth_max_m), rgb, depth)
     t2 = time.perf_counter()
     if timings is not None:
         timings["cast"] = timings.get("cast", 0.0) + t1 - t0
