@@ -1,7 +1,7 @@
 """TopoNavEnv benchmarks: trivial policies on a split, and env speed (steps/s, time split, collectors, memory).
 
     python benchmarks/bench_env.py policies --split val_unseen --num-envs 16
-    python benchmarks/bench_env.py speed --num-envs 8 32 --steps 30
+    python benchmarks/bench_env.py speed --num-envs 8 32 --steps 30 [--renderers numba torch]
     python benchmarks/bench_env.py collectors --num-envs 8 --frames 512
 
 High-level steps/s counts agent decisions (B x batched env steps) per wall second. Torch runs one thread
@@ -104,7 +104,7 @@ def sampled_env(cfg: dict, n: int = 64, seed: int = 0, **kw):
     from etp_rl.envs.factory import make_sim_settings
     from etp_rl.sim.house import HouseSim
 
-    sim = HouseSim(c.world, c.num_envs, make_sim_settings(c))
+    sim = HouseSim(c.world, c.num_envs, make_sim_settings(c), renderer=c.sim.renderer)
     sids = sim.world.scene_ids(c.split)
     eps = []
     g = torch.Generator().manual_seed(seed)
@@ -135,12 +135,15 @@ def cmd_speed(a) -> None:
     print(f"load average: {os.getloadavg()}")
     for enc in a.encoders:
         for B in a.num_envs:
-            env = sampled_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc}})
-            dt, tm, nbytes = time_env(env, a.steps, policy_fn("random"))
-            sps = a.steps * B / dt
-            other = dt - sum(tm.values())
-            split = ", ".join(f"{k} {v / dt:.0%}" for k, v in tm.items() if v > 0) + f", other {other / dt:.0%}"
-            print(f"| {enc} | B={B} | {sps:.0f} steps/s | {split} | step td {nbytes / 2**20:.1f} MiB |", flush=True)
+            for ren in a.renderers:  # side by side: the same episodes and seed with each renderer
+                env = sampled_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc},
+                                   "sim": {"renderer": ren}})
+                dt, tm, nbytes = time_env(env, a.steps, policy_fn("random"))
+                sps = a.steps * B / dt
+                other = dt - sum(tm.values())
+                split = ", ".join(f"{k} {v / dt:.0%}" for k, v in tm.items() if v > 0) + f", other {other / dt:.0%}"
+                print(f"| {enc} | {ren} | B={B} | {sps:.0f} steps/s | {split} | step td {nbytes / 2**20:.1f} MiB |",
+                      flush=True)
 
 
 class Rand(torch.nn.Module):
@@ -229,6 +232,7 @@ def main() -> None:
     p.add_argument("--max-episodes", type=int, default=-1, help="first N episodes of the split (-1: all)")
     p.add_argument("--policies", nargs="+", default=["expert", "stop", "random", "forward"])
     p.add_argument("--encoders", nargs="+", default=["fast", "efficientnet_lite0"])
+    p.add_argument("--renderers", nargs="+", default=["numba"], help="house renderers for speed: numba torch")
     a = p.parse_args()
     if a.mode == "policies":
         a.num_envs = a.num_envs[0]
