@@ -53,7 +53,7 @@ def house_batch():
 @pytest.mark.parametrize("width,height,layers", [(32, None, 2), (64, None, 2), (24, 40, 3)])
 def test_matches_torch_on_house_default(house_batch, width, height, layers):
     scene, pos, yaw = house_batch
-    kw = dict(width=width, height=height, num_layers=layers, depth_max_m=8.0)
+    kw = {"width": width, "height": height, "num_layers": layers, "depth_max_m": 8.0}
     _check(render_panorama(scene, pos, yaw, **kw), render_panorama_numba(scene, pos, yaw, **kw),
            f"house_default 12 agents {width}x{height or width} L={layers}")
 
@@ -63,9 +63,10 @@ def test_matches_torch_generated_houses_and_odd_settings():
     sts = [scene_tensors(h, occupancy_grid(h)) for h in hs]
     pos = torch.tensor([[h.rooms[-1].centre[0], 0.0, h.rooms[-1].centre[1]] for h in hs])
     yaw = torch.tensor([0.0, 2.5, 5.9])
-    kw = dict(width=17, height=21, hfov_deg=75.0, sensor_height_m=0.9, depth_min_m=0.2, depth_max_m=5.0,
-              num_views=8, num_layers=1)
-    _check(render_panorama(stack_scenes(sts), pos, yaw, **kw), render_panorama_numba(stack_scenes(sts), pos, yaw, **kw),
+    kw = {"width": 17, "height": 21, "hfov_deg": 75.0, "sensor_height_m": 0.9, "depth_min_m": 0.2,
+          "depth_max_m": 5.0, "num_views": 8, "num_layers": 1}
+    scene = stack_scenes(sts)
+    _check(render_panorama(scene, pos, yaw, **kw), render_panorama_numba(scene, pos, yaw, **kw),
            "3 generated houses, odd sizes and settings")
 
 

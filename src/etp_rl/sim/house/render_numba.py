@@ -7,8 +7,10 @@ first ``n_wall_slots`` slots, the nearest hit; then the ``num_layers`` nearest p
 per-column wall material, and the analytic per-row fill (wall span, floor texture or ceiling, then the partial
 boxes far to near), written straight into the output arrays. Everything that is per row or per column of rays
 (ray directions, row tangents, floor/ceiling depths, the ceiling colours, the pre-shaded tables) is computed by
-the torch code's own helpers, and the per-pixel arithmetic is float32 in the torch code's order, so the images
-match the torch renderer pixel for pixel up to float rounding at texel and face edges (tests/sim/test_render_numba.py).
+the torch code's own helpers, and the per-pixel arithmetic is float32 in the torch code's order (with one fused
+multiply-add where torch's CPU ``addcmul`` kernel fuses), so the images are bit-identical to the torch renderer's
+(tests/sim/test_render_numba.py). On a CPU where torch dispatches a non-FMA ``addcmul`` kernel, pixels exactly
+at a face, texture-row or floor-texel edge could differ.
 
 Single-threaded (no ``parallel=True``: the machine's cores are shared) and ``nogil``; compiled once per machine
 (``cache=True``).
@@ -31,9 +33,6 @@ from etp_rl.sim.house.scene import SceneBatch
 from etp_rl.sim.house.textures import WALL_NA, WALL_NY, WALL_PERIOD_M
 
 __all__ = ["render_panorama_numba"]
-
-_F = np.float32
-
 
 @intrinsic
 def _fma(typingctx, a, b, c):
@@ -58,7 +57,7 @@ def _trunc(x):
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
 def _shade(c, shade, f255):
-    """Packed colour ``c`` times ``shade``, each channel clamped to [0, 255] and truncated (``render._shade_packed``)."""
+    """Packed colour ``c`` times ``shade``, channels clamped to [0, 255] and truncated (``render._shade_packed``)."""
     r = np.int32(min(max(np.float32((c >> 16) & 255) * shade, np.float32(0.0)), f255))
     g = np.int32(min(max(np.float32((c >> 8) & 255) * shade, np.float32(0.0)), f255))
     b = np.int32(min(max(np.float32(c & 255) * shade, np.float32(0.0)), f255))
@@ -190,8 +189,8 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                     px = hx
                     pz = hz - c01 * np.sign(ddz)
                     a = hx
-                gi = min(max(_trunc(((px - grid_origin[k, 0]) / grid_cell)), 0), grid_nx - 1)
-                gj = min(max(_trunc(((pz - grid_origin[k, 1]) / grid_cell)), 0), grid_nz - 1)
+                gi = min(max(_trunc((px - grid_origin[k, 0]) / grid_cell), 0), grid_nx - 1)
+                gj = min(max(_trunc((pz - grid_origin[k, 1]) / grid_cell), 0), grid_nz - 1)
                 gidx = min(max(grow + gi * grid_nz + gj, 0), n_grid - 1)
                 rt = room_type[k, room_grid[gidx]]
                 q = a / period
