@@ -4,7 +4,11 @@ Free cells (clearance >= radius) form a 16-connected graph (orthogonal, diagonal
 where the cells it sweeps are free) with Euclidean edge lengths, so grid distances are within ~3% of the true
 any-angle geodesic (8-connected grids are off by up to 8%). Distance fields come from
 ``scipy.sparse.csgraph.dijkstra`` from the goal cell and are cached per goal cell; unreachable points get
-``inf``. Shortest paths follow Dijkstra predecessors and are then string-pulled (line of sight on the grid).
+``inf``. The graph holds both directions of every edge, so it runs as a directed search (the undirected mode
+symmetrises the matrix on every call, ~1.8x slower; same distances and predecessors, checked in
+``tests/sim/test_house_geodesic.py``). Shortest paths follow Dijkstra predecessors and are then string-pulled
+(line of sight on the grid). ``batched_distance`` answers many agents' queries (different houses and goals)
+with vectorised cell lookups.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from etp_rl.sim.house.occupancy import OccupancyGrid
 
-__all__ = ["GeodesicGrid"]
+__all__ = ["GeodesicGrid", "batched_distance"]
 
 _MOVES = [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2)]
 # one LRU of distance fields shared by every GeodesicGrid: (grid id, goal cell) -> (float32 dist, int32 pred);
@@ -82,12 +86,17 @@ class GeodesicGrid:
 
     def field(self, goal_xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance field [nx*nz] (inf unreachable) and predecessors from the cell of ``goal_xz`` [2]."""
-        g = int(self.cell_index(np.asarray(goal_xz, np.float64).reshape(1, 2))[0])
+        return self.field_of_cell(int(self.cell_index(np.asarray(goal_xz, np.float64).reshape(1, 2))[0]))
+
+    def field_of_cell(self, g: int) -> tuple[np.ndarray, np.ndarray]:
+        """``field`` from the flat (free, snapped) goal cell ``g``: float32 distances [nx*nz], int32 preds."""
         key = (id(self), g)
-        if key in _FIELDS:
+        f = _FIELDS.get(key)
+        if f is not None:
             _FIELDS.move_to_end(key)
-            return _FIELDS[key]
-        d, pred = dijkstra(self.graph, directed=False, indices=g, return_predecessors=True)
+            return f
+        # directed: the matrix already holds both directions of every edge (see the module docstring)
+        d, pred = dijkstra(self.graph, directed=True, indices=g, return_predecessors=True)
         d[~self.free.reshape(-1)] = np.inf
         _FIELDS[key] = out = (d.astype(np.float32), pred.astype(np.int32))
         while len(_FIELDS) > FIELD_CACHE_SIZE:
@@ -138,6 +147,47 @@ class GeodesicGrid:
         x, z = self.grid.centre_of(ci, cj)
         pts = np.concatenate([a[None], np.stack([x, z], 1)[1:-1], b[None]], axis=0)
         return _string_pull(pts, self.is_free_segment)
+
+
+def batched_distance(geos: list[GeodesicGrid], points_xz: np.ndarray, goals_xz: np.ndarray) -> np.ndarray:
+    """``geos[k].distance(points_xz[k], goals_xz[k])`` for every k, in one go: [K,P] float64.
+
+    Args:
+        geos: K geodesic grids (one per agent; repeats allowed, any mix of houses).
+        points_xz: [K,P,2] world points; goals_xz: [K,2] goals.
+
+    The cell lookups (floor, clip, same-cell offsets) are vectorised over all agents; only the two gathers
+    (snap table, distance field) run per agent. Same float64 arithmetic as :meth:`GeodesicGrid.distance`.
+    """
+    pts = np.asarray(points_xz, np.float64)
+    goal = np.asarray(goals_xz, np.float64)
+    K, P = pts.shape[:2]
+    if len(geos) != K or goal.shape != (K, 2) or pts.shape != (K, P, 2):
+        raise ValueError(f"batched_distance: {len(geos)} grids, points {pts.shape}, goals {goal.shape}; "
+                         f"need K grids, [K,P,2] and [K,2]")
+    if K == 0:
+        return np.zeros((0, P))
+    ox = np.array([g.grid.origin[0] for g in geos])[:, None]
+    oz = np.array([g.grid.origin[1] for g in geos])[:, None]
+    cm = np.array([g.grid.cell_m for g in geos])[:, None]
+    nx = np.array([g.shape[0] for g in geos])[:, None]
+    nz = np.array([g.shape[1] for g in geos])[:, None]
+    # OccupancyGrid.cell_of, for the points [K,P] and the goals [K,1] of every agent at once
+    xz = np.concatenate([pts, goal[:, None]], axis=1)  # [K,P+1,2]
+    i = np.clip(np.floor((xz[..., 0] - ox) / cm).astype(np.int64), 0, nx - 1)
+    j = np.clip(np.floor((xz[..., 1] - oz) / cm).astype(np.int64), 0, nz - 1)
+    flat = i * nz + j
+    cells = np.empty((K, P + 1), np.int64)
+    dist = np.empty((K, P), np.float32)
+    for k, g in enumerate(geos):  # per agent: two gathers (its snap table and its goal's distance field)
+        cells[k] = g._snap[flat[k]]
+        dist[k] = g.field_of_cell(int(cells[k, P]))[0][cells[k, :P]]
+    out = dist.astype(np.float64)
+    same = cells[:, :P] == cells[:, P:]
+    if same.any():
+        kk, pp = np.nonzero(same)
+        out[kk, pp] = np.hypot(pts[kk, pp, 0] - goal[kk, 0], pts[kk, pp, 1] - goal[kk, 1])
+    return out
 
 
 def _swept(di: int, dj: int) -> list[tuple[int, int]]:

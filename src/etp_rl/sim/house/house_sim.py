@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from etp_rl.sim.base import NUM_VIEWS, SimSettings, Simulator
-from etp_rl.sim.house.geodesic import GeodesicGrid
+from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
 from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.motion import step_motion
 from etp_rl.sim.house.occupancy import OccupancyGrid, clearance_np, obstacle_rects, occupancy_grid
@@ -87,6 +87,7 @@ class HouseSim(Simulator):
         self._pos = torch.zeros(batch_size, 3)
         self._yaw = torch.zeros(batch_size)
         self.collision_count = torch.zeros(batch_size, dtype=torch.long)
+        self._slot_geo: list[GeodesicGrid | None] = [None] * batch_size
 
     # ------------------------------------------------------------------ assets
     def assets(self, scene_id: str) -> HouseAssets:
@@ -146,6 +147,7 @@ class HouseSim(Simulator):
         new = list(self._scene_ids)
         for b, sid in zip(idx.tolist(), scene_ids):
             new[b] = sid
+            self._slot_geo[b] = None
         if self._batch is None or new != self._scene_ids:
             self._batch = stack_scenes([self.assets(s).tensors for s in new])
         self._scene_ids = new
@@ -184,14 +186,21 @@ class HouseSim(Simulator):
                             depth_max_m=s.depth_max_m, num_views=NUM_VIEWS, timings=timings)
 
     def geodesic_distance(self, idx: torch.Tensor, points: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Geodesic distances [K,P] from ``points`` [K,P,3] to ``goal`` [K,3] (inf unreachable), all agents at once
+        (``geodesic.batched_distance``; the same values as one ``GeodesicGrid.distance`` per agent)."""
         idx = self._idx(idx)
         points = torch.as_tensor(points, dtype=torch.float32).reshape(idx.shape[0], -1, 3)
         goal = torch.as_tensor(goal, dtype=torch.float32).reshape(idx.shape[0], 3)
-        out = torch.empty(points.shape[:2])
-        for k, b in enumerate(idx.tolist()):
-            geo = self.assets(self._scene_ids[b]).geodesic(self.settings.agent_radius_m)
-            out[k] = torch.from_numpy(geo.distance(points[k][:, [0, 2]].numpy(), goal[k][[0, 2]].numpy())).float()
-        return out
+        geos = [self._slot_geodesic(b) for b in idx.tolist()]
+        d = batched_distance(geos, points[..., [0, 2]].numpy(), goal[:, [0, 2]].numpy())
+        return torch.from_numpy(d).float()
+
+    def _slot_geodesic(self, b: int) -> GeodesicGrid:
+        """The agent-radius ``GeodesicGrid`` of agent ``b``'s house (cached per slot until its scene changes)."""
+        g = self._slot_geo[b]
+        if g is None:
+            g = self._slot_geo[b] = self.assets(self._scene_ids[b]).geodesic(self.settings.agent_radius_m)
+        return g
 
     def shortest_path(self, idx: int, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         geo = self.assets(self.scene_ids[int(idx)]).geodesic(self.settings.agent_radius_m)
