@@ -16,7 +16,7 @@ from etp_rl.sim.house.motion import step_motion
 from etp_rl.sim.house.occupancy import OccupancyGrid, clearance_np, obstacle_rects, occupancy_grid
 from etp_rl.sim.house.render import render_panorama
 from etp_rl.sim.house.render_numba import render_panorama_numba
-from etp_rl.sim.house.scene import SceneBatch, SceneTensors, scene_tensors, stack_scenes
+from etp_rl.sim.house.scene import SceneBatch, SceneTensors, restack_scenes, scene_tensors
 from etp_rl.sim.house.world import World, load_world, parse_scene_id
 
 __all__ = ["HEATMAP_ANGLES", "HEATMAP_DISTANCES", "RENDERERS", "HouseAssets", "HouseSim"]
@@ -149,7 +149,7 @@ class HouseSim(Simulator):
             new[b] = sid
             self._slot_geo[b] = None
         if self._batch is None or new != self._scene_ids:
-            self._batch = stack_scenes([self.assets(s).tensors for s in new])
+            self._batch = restack_scenes(self._batch, [self.assets(s).tensors for s in new])
         self._scene_ids = new
         self._pos[idx] = positions
         self._yaw[idx] = torch.remainder(yaws, 2 * math.pi)

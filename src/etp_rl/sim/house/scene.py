@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -12,7 +12,7 @@ from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.occupancy import OccupancyGrid, obstacle_rects
 from etp_rl.sim.house.textures import FLOOR_TEXEL_M, bake_floor, pack_rgb
 
-__all__ = ["SceneBatch", "SceneTensors", "scene_tensors", "stack_scenes"]
+__all__ = ["SceneBatch", "SceneTensors", "restack_scenes", "scene_tensors", "stack_scenes"]
 
 _FAR = 1.0e6
 
@@ -38,6 +38,8 @@ class SceneTensors:
     room_type: torch.Tensor
     floor: torch.Tensor
     floor_origin: tuple[float, float]
+    _split: dict | None = field(default=None, init=False, repr=False, compare=False)
+    """Cache of ``_split_of``: the wall / other sections of the box fields (``restack_scenes``)."""
 
 
 def scene_tensors(house: House, grid: OccupancyGrid) -> SceneTensors:
@@ -76,7 +78,8 @@ class SceneBatch:
     obstacles [K,N,4] + obstacle_valid [K,N], grid_origin [K,2], grid_cell float, room_type [K,R],
     floor_origin [K,2], floor_texel float; box slots ``[:n_wall_slots]`` are walls (or padding), the rest
     lintels and objects (or padding). The rasters are stored once per distinct house (U of them):
-    room_grid [U,NX,NZ], floor [U,FX,FZ] packed; ``scene_row`` [K] says which one each row uses."""
+    room_grid [U,NX,NZ], floor [U,FX,FZ] packed; ``scene_row`` [K] says which one each row uses.
+    ``sources`` are the K ``SceneTensors`` a stacked batch was built from (empty for ``index`` sub-batches)."""
 
     scene_row: torch.Tensor
     boxes: torch.Tensor
@@ -95,12 +98,13 @@ class SceneBatch:
     floor_origin: torch.Tensor
     floor_texel: float
     n_wall_slots: int
+    sources: tuple = ()
 
     def index(self, idx: torch.Tensor) -> SceneBatch:
         """The sub-batch of rows ``idx`` [K] (the per-house rasters are shared, not copied)."""
         shared = ("room_grid", "floor")
         return SceneBatch(*(getattr(self, f)[idx] if isinstance(getattr(self, f), torch.Tensor) and f not in shared
-                            else getattr(self, f) for f in self.__dataclass_fields__))
+                            else () if f == "sources" else getattr(self, f) for f in self.__dataclass_fields__))
 
 
 def _pad(ts: list[torch.Tensor], fill: float) -> torch.Tensor:
@@ -160,5 +164,105 @@ def stack_scenes(scenes: list[SceneTensors]) -> SceneBatch:
         grid_origin=torch.tensor([s.grid_origin for s in scenes], dtype=torch.float32),
         grid_cell=float(scenes[0].grid_cell), room_type=_pad([s.room_type for s in scenes], 0), floor=floor,
         floor_origin=torch.tensor([s.floor_origin for s in scenes], dtype=torch.float32), floor_texel=FLOOR_TEXEL_M,
-        n_wall_slots=nw,
+        n_wall_slots=nw, sources=tuple(scenes),
     )
+
+
+# box fields of SceneBatch split into walls / other boxes, with their padding fill
+_BOX_FIELDS = {"boxes": _FAR, "kind": -1, "obj": -1, "rgb": 0, "top": 0}
+
+
+def _split_of(s: SceneTensors) -> dict:
+    """The wall / other sections of ``s``'s box fields (cached on ``s``; as ``stack_scenes`` gathers them)."""
+    if s._split is None:
+        w, o = _sections(s)
+        s._split = {f: (getattr(s, f)[w], getattr(s, f)[o]) for f in _BOX_FIELDS}
+        s._split["n"] = (int(w.numel()), int(o.numel()))
+    return s._split
+
+
+def _unique(scenes) -> list:
+    """Distinct scenes in order of first appearance (``stack_scenes``' raster order)."""
+    seen: dict[int, SceneTensors] = {}
+    for s in scenes:
+        seen.setdefault(id(s), s)
+    return list(seen.values())
+
+
+def restack_scenes(prev: SceneBatch | None, scenes: list[SceneTensors]) -> SceneBatch:
+    """``stack_scenes(scenes)``, equal to it tensor for tensor, reusing what ``prev`` (a ``stack_scenes`` or
+    ``restack_scenes`` result) already holds: when the padded sizes are unchanged only the rows whose scene
+    changed are rewritten (into a copy: ``prev`` itself is not modified), and the per-house rasters are shared
+    as they are when the distinct houses (in first-appearance order) and raster sizes are the same.
+
+    Why: ``HouseSim.reset_agents`` restacks the whole batch whenever one agent changes house (~17 ms at B=32,
+    mostly the 30 MB of rasters); this makes the common partial reset cost the changed rows only.
+    """
+    K = len(scenes)
+    if prev is None or len(prev.sources) != K or not K:
+        return stack_scenes(scenes)
+    cells = {s.grid_cell for s in scenes}
+    if len(cells) != 1:
+        raise ValueError(f"all scenes of a batch must share one grid cell size, got {sorted(cells)}")
+    splits = [_split_of(s) for s in scenes]
+    nw = max(sp["n"][0] for sp in splits)
+    no = max(sp["n"][1] for sp in splits)
+    nob = max(s.obstacles.shape[0] for s in scenes)
+    nr = max(s.room_type.shape[0] for s in scenes)
+    same_pad = (prev.n_wall_slots == nw and prev.boxes.shape[1] == nw + no and prev.obstacles.shape[1] == nob
+                and prev.room_type.shape[1] == nr)
+    if not same_pad:
+        return stack_scenes(scenes)
+    rows = [k for k, (a, b) in enumerate(zip(prev.sources, scenes)) if a is not b]
+    out = {f: getattr(prev, f).clone() for f in (*_BOX_FIELDS, "box_valid", "obstacles", "obstacle_valid",
+                                                 "room_type", "grid_origin", "floor_origin")}
+    for k in rows:
+        s, sp = scenes[k], splits[k]
+        a, b = sp["n"]
+        for f, fill in _BOX_FIELDS.items():
+            t = out[f][k]
+            t.fill_(fill)
+            t[:a] = sp[f][0]
+            t[nw:nw + b] = sp[f][1]
+        v = out["box_valid"][k]
+        v.fill_(False)
+        v[:a] = True
+        v[nw:nw + b] = True
+        out["obstacles"][k].fill_(_FAR)
+        out["obstacles"][k, :s.obstacles.shape[0]] = s.obstacles
+        out["obstacle_valid"][k].fill_(False)
+        out["obstacle_valid"][k, :s.obstacles.shape[0]] = True
+        out["room_type"][k].fill_(0)
+        out["room_type"][k, :s.room_type.shape[0]] = s.room_type
+        out["grid_origin"][k] = torch.tensor(s.grid_origin, dtype=torch.float32)
+        out["floor_origin"][k] = torch.tensor(s.floor_origin, dtype=torch.float32)
+    us = _unique(scenes)
+    uid = {id(s): u for u, s in enumerate(us)}
+    shape_g = (len(us), max(s.room_grid.shape[0] for s in us), max(s.room_grid.shape[1] for s in us))
+    shape_f = (len(us), max(s.floor.shape[0] for s in us), max(s.floor.shape[1] for s in us))
+    prev_us = _unique(prev.sources)
+    if (len(prev_us) == len(us) and all(a is b for a, b in zip(prev_us, us))
+            and tuple(prev.room_grid.shape) == shape_g and tuple(prev.floor.shape) == shape_f):
+        grid, floor = prev.room_grid, prev.floor
+    else:
+        grid, floor = _rasters(us, "room_grid", shape_g, torch.long), _rasters(us, "floor", shape_f, torch.int32)
+    return SceneBatch(
+        scene_row=torch.tensor([uid[id(s)] for s in scenes], dtype=torch.long),
+        boxes=out["boxes"], box_valid=out["box_valid"], kind=out["kind"], obj=out["obj"], rgb=out["rgb"],
+        top=out["top"], obstacles=out["obstacles"], obstacle_valid=out["obstacle_valid"], room_grid=grid,
+        grid_origin=out["grid_origin"], grid_cell=float(scenes[0].grid_cell), room_type=out["room_type"],
+        floor=floor, floor_origin=out["floor_origin"], floor_texel=FLOOR_TEXEL_M, n_wall_slots=nw,
+        sources=tuple(scenes),
+    )
+
+
+def _rasters(us: list[SceneTensors], f: str, shape: tuple[int, int, int], dtype: torch.dtype) -> torch.Tensor:
+    """The zero-padded stack [U,NX,NZ] of raster ``f`` of ``us`` (written once: rows, then their zero margins)."""
+    out = torch.empty(shape, dtype=dtype)
+    for u, s in enumerate(us):
+        r = getattr(s, f)
+        a, b = r.shape
+        out[u, :a, :b] = r
+        out[u, a:] = 0
+        out[u, :a, b:] = 0
+    return out
