@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from etp_rl.sim.base import NUM_VIEWS, SimSettings, Simulator
+from etp_rl.sim.base import MOVE_FORWARD, NUM_VIEWS, SimSettings, Simulator
 from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
 from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.motion import step_motion
@@ -170,7 +170,8 @@ class HouseSim(Simulator):
             raise ValueError(f"step: action ids must be 0 STOP, 1 FORWARD, 2 LEFT, 3 RIGHT; got "
                              f"{actions[bad].tolist()} for agents {idx[bad].tolist()}")
         s = self.settings
-        pos, yaw, collided = step_motion(self._batch.obstacles[idx], self._batch.obstacle_valid[idx], self._pos[idx],
+        fi = idx[actions == MOVE_FORWARD]  # obstacles only for the agents that move
+        pos, yaw, collided = step_motion(self._batch.obstacles[fi], self._batch.obstacle_valid[fi], self._pos[idx],
                                          self._yaw[idx], actions, forward_step_m=s.forward_step_m,
                                          turn_angle_deg=s.turn_angle_deg, radius=s.agent_radius_m,
                                          allow_sliding=s.allow_sliding)

@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import math
 
+import numba
+import numpy as np
 import torch
 
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
-from etp_rl.sim.house.occupancy import clearance_torch
 
 __all__ = ["forward_vectors", "step_motion"]
 
@@ -28,14 +29,49 @@ def forward_vectors(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return -torch.sin(yaw), -torch.cos(yaw)
 
 
+@numba.njit(cache=True)
+def _free_count_kernel(rects, valid, x0, z0, mx, mz, thr, n):  # pragma: no cover - compiled
+    """Number of leading free sub-steps s = 1..n of each row (see ``_free_fraction``); float32 throughout, in
+    the order of the torch expressions it replaces (no FMA contraction), so the same bits."""
+    K, N = valid.shape
+    out = np.zeros(K, np.int64)
+    half, zero, fn = np.float32(0.5), np.float32(0.0), np.float32(n)
+    for k in range(K):
+        for s in range(1, n + 1):
+            t = np.float32(s) / fn
+            px = x0[k] + mx[k] * t
+            pz = z0[k] + mz[k] * t
+            best = np.float32(np.inf)
+            for j in range(N):
+                if not valid[k, j]:
+                    continue
+                r0, r1, r2, r3 = rects[k, j, 0], rects[k, j, 1], rects[k, j, 2], rects[k, j, 3]
+                dx = abs(px - half * (r0 + r2)) - half * (r2 - r0)
+                dz = abs(pz - half * (r1 + r3)) - half * (r3 - r1)
+                dx = dx if dx > zero else zero
+                dz = dz if dz > zero else zero
+                d2 = dx * dx + dz * dz
+                if d2 < best:
+                    best = d2
+            if not np.sqrt(best) >= thr:
+                break
+            out[k] = s
+    return out
+
+
 def _free_fraction(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
-    """Largest fraction t in {0, 1/n, ..., 1} such that every sub-step up to t is free: [K]."""
-    t = torch.arange(1, n + 1, dtype=torch.float32) / n
-    px = x0[:, None] + mx[:, None] * t
-    pz = z0[:, None] + mz[:, None] * t
-    ok = clearance_torch(rects, valid, px, pz) >= radius - 1e-6
-    prefix = torch.cumprod(ok.to(torch.int32), dim=1)
-    return prefix.sum(1).float() / n
+    """Largest fraction t in {0, 1/n, ..., 1} such that every sub-step up to t is free: [K].
+
+    Sub-step s is at ``(x0, z0) + (s / n) (mx, mz)``; free = exact clearance (``occupancy.clearance_torch``)
+    >= radius - 1e-6. One fused numba loop (~10x faster than the [K,n,N] torch broadcast; same bits, checked
+    against the torch form in ``tests/sim/test_house_motion_numba.py``).
+    """
+    if not x0.numel():
+        return torch.zeros(0)
+    f32 = np.float32
+    cnt = _free_count_kernel(rects.detach().numpy().astype(f32, copy=False), valid.numpy(), x0.numpy(), z0.numpy(),
+                             mx.numpy(), mz.numpy(), f32(radius - 1e-6), int(n))
+    return torch.from_numpy(cnt).float() / n
 
 
 def _contact_normal(rects, valid, x, z) -> tuple[torch.Tensor, torch.Tensor]:
@@ -53,7 +89,9 @@ def _contact_normal(rects, valid, x, z) -> tuple[torch.Tensor, torch.Tensor]:
 def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor,
                 actions: torch.Tensor, *, forward_step_m: float, turn_angle_deg: float, radius: float,
                 allow_sliding: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Apply ``actions`` [K] to agents at ``pos`` [K,3], ``yaw`` [K] with obstacles ``rects`` [K,N,4].
+    """Apply ``actions`` [K] to agents at ``pos`` [K,3], ``yaw`` [K] with obstacles ``rects`` [K,N,4] /
+    ``valid`` [K,N] of every agent, or [F,N,4] / [F,N] of just the F agents whose action is FORWARD (in order;
+    lets callers skip gathering obstacles they do not need, e.g. none for a batch of turns).
 
     Returns new positions [K,3], new yaws [K] (wrapped to [0, 2 pi)) and ``collided`` [K] bool.
     """
@@ -66,7 +104,7 @@ def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw
     collided = torch.zeros(pos.shape[0], dtype=torch.bool)
     fwd = torch.nonzero(actions == MOVE_FORWARD).squeeze(1)
     if fwd.numel():
-        r, v = rects[fwd], valid[fwd]
+        r, v = (rects, valid) if rects.shape[0] == fwd.numel() else (rects[fwd], valid[fwd])
         x0, z0 = pos[fwd, 0], pos[fwd, 2]
         fx, fz = forward_vectors(yaw[fwd])
         mx, mz = fx * forward_step_m, fz * forward_step_m
