@@ -1,5 +1,6 @@
-"""The fast geodesic paths give the old answers exactly: directed Dijkstra = undirected (distances and
-predecessors), ``batched_distance`` / ``HouseSim.geodesic_distance`` = one ``GeodesicGrid.distance`` per agent."""
+"""The fast geodesic paths give the old answers exactly: directed Dijkstra on the float64 graph = undirected
+on the float32 graph (distances and predecessors); ``batched_distance`` / ``HouseSim.geodesic_distance`` = one
+``GeodesicGrid.distance`` per agent."""
 
 from __future__ import annotations
 
@@ -21,10 +22,13 @@ def _grids() -> list[GeodesicGrid]:
 
 def test_directed_dijkstra_equals_undirected():
     rng = np.random.default_rng(0)
-    for geo in _grids():
+    sim = HouseSim("house_default", 1)
+    real = [sim.assets(s).geodesic(0.1) for s in sim.world.scene_ids("val_unseen")[:2]]
+    for geo in _grids() + real:
         free = np.nonzero(geo.free.reshape(-1))[0]
         for g in rng.choice(free, 6, replace=False):
-            d0, p0 = dijkstra(geo.graph, directed=False, indices=int(g), return_predecessors=True)
+            # the graph as it was built before (float32 weights), searched undirected
+            d0, p0 = dijkstra(geo.graph.astype(np.float32), directed=False, indices=int(g), return_predecessors=True)
             d0[~geo.free.reshape(-1)] = np.inf
             d1, p1 = geo.field_of_cell(int(g))
             assert np.array_equal(d0.astype(np.float32), d1) and np.array_equal(p0.astype(np.int32), p1)

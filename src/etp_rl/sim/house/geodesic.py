@@ -72,8 +72,10 @@ class GeodesicGrid:
             rows += [a, b]
             cols += [b, a]
             w += [np.full(a.shape, length), np.full(a.shape, length)]
+        # float32 edge lengths, stored as float64 (the same values): dijkstra works in float64 and would
+        # otherwise convert the whole matrix on every call
         self.graph = csr_matrix((np.concatenate(w).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
-                                shape=(nx * nz, nx * nz))
+                                shape=(nx * nz, nx * nz)).astype(np.float64)
         # nearest free cell of every cell (to snap points that sit in a blocked cell)
         _, (ni, nj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
         self._snap = (ni * nz + nj).reshape(-1)
