@@ -31,12 +31,13 @@ def test_schema_fields_equal_constructor_kwargs(schema, cls, skip):
 
 
 @pytest.mark.parametrize("overrides", [[], ["stage=rft", "rft=improved"], ["rft=reference"], ["model=paper"],
-                                       ["env=r2r_graph", "stage=sft"]])
+                                       ["env=r2r_graph", "stage=sft"], ["stage=sft", "sft=improved"]])
 def test_configs_compose(overrides):
     with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
         cfg = compose("config", overrides=overrides)
     assert cfg.stage.name in ("pipeline", "rft", "sft")
     assert set(cfg.rft.loss) == set(_kwargs(GRPOLoss.__init__))
+    assert cfg.sft.student_action == ("argmax" if "sft=improved" in overrides else "sample")
 
 
 if __name__ == "__main__":
