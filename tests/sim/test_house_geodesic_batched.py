@@ -10,7 +10,7 @@ import torch
 from scipy.sparse.csgraph import dijkstra
 
 from etp_rl.sim.house import HouseSim
-from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
+from etp_rl.sim.house.geodesic import GeodesicGrid, _dijkstra_classes, batched_distance
 from etp_rl.sim.house.occupancy import occupancy_grid
 
 from .house_fixtures import box_room, two_rooms
@@ -32,6 +32,31 @@ def test_directed_dijkstra_equals_undirected():
             d0[~geo.free.reshape(-1)] = np.inf
             d1, p1 = geo.field_of_cell(int(g))
             assert np.array_equal(d0.astype(np.float32), d1) and np.array_equal(p0.astype(np.int32), p1)
+
+
+def test_numba_distance_field_equals_scipy():
+    """The three-queue Dijkstra gives scipy's distances bit for bit (ties settle in any order: same sums)."""
+    rng = np.random.default_rng(2)
+    sim = HouseSim("house_default", 1)
+    sids = sim.world.scene_ids("val_unseen")[:4] + sim.world.scene_ids("train")[:4]
+    n = 0
+    for geo in _grids() + [sim.assets(s).geodesic(r) for s in sids for r in (0.1, 0.18)]:
+        assert len(geo._wvals) <= 3  # 1, sqrt 2, sqrt 5 cells
+        free = np.nonzero(geo.free.reshape(-1))[0]
+        for g in rng.choice(free, 4, replace=False):
+            ref = dijkstra(geo.graph.astype(np.float32), directed=False, indices=int(g))
+            ref[~geo.free.reshape(-1)] = np.inf
+            got = _dijkstra_classes(geo.graph.indptr, geo.graph.indices, geo._wclass, geo._wvals, geo._qoff, int(g))
+            got[~geo.free.reshape(-1)] = np.inf
+            assert np.array_equal(ref, got)
+            n += 1
+    assert n == 4 * (3 + 16)
+    # the cached field serves both paths: distances first (numba), then a shortest path adds scipy's preds
+    geo = GeodesicGrid(occupancy_grid(two_rooms(), 0.05), 0.1)
+    g = int(np.nonzero(geo.free.reshape(-1))[0][7])
+    d = geo.distance_field_of_cell(g)
+    d2, pred = geo.field_of_cell(g)
+    assert d2 is d and pred.dtype == np.int32 and pred[g] < 0 and (pred >= 0).sum() > 100
 
 
 def test_batched_distance_equals_per_agent():

@@ -2,19 +2,27 @@
 
 Free cells (clearance >= radius) form a 16-connected graph (orthogonal, diagonal and knight moves, each only
 where the cells it sweeps are free) with Euclidean edge lengths, so grid distances are within ~3% of the true
-any-angle geodesic (8-connected grids are off by up to 8%). Distance fields come from
-``scipy.sparse.csgraph.dijkstra`` from the goal cell and are cached per goal cell; unreachable points get
-``inf``. The graph holds both directions of every edge, so it runs as a directed search (the undirected mode
-symmetrises the matrix on every call, ~1.8x slower; same distances and predecessors, checked in
-``tests/sim/test_house_geodesic.py``). Shortest paths follow Dijkstra predecessors and are then string-pulled
-(line of sight on the grid). ``batched_distance`` answers many agents' queries (different houses and goals)
-with vectorised cell lookups.
+any-angle geodesic (8-connected grids are off by up to 8%). Distance fields from the goal cell are cached per
+goal cell; unreachable points get ``inf``.
+
+* Distances (``distance``, ``batched_distance``, ``distance_field_of_cell``) come from ``_dijkstra_classes``, a
+  numba Dijkstra that exploits the graph's three edge lengths (1, sqrt 2, sqrt 5 cells): one FIFO queue per
+  length is already sorted, so the next node is the smallest of three queue heads (O(E), no heap; ~2x faster
+  than scipy here). The distance Dijkstra computes does not depend on the pop order among ties (the float64
+  sums are monotone), so the fields equal scipy's bit for bit (checked in
+  ``tests/sim/test_house_geodesic_batched.py``).
+* Shortest paths (``field``: distances + predecessors) use ``scipy.sparse.csgraph.dijkstra`` (directed: the
+  graph holds both directions of every edge; same result as the undirected mode without its per-call
+  symmetrisation); they follow the predecessors and are then string-pulled (line of sight on the grid).
+
+``batched_distance`` answers many agents' queries (different houses and goals) with vectorised cell lookups.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 
+import numba
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
@@ -25,10 +33,57 @@ from etp_rl.sim.house.occupancy import OccupancyGrid
 __all__ = ["GeodesicGrid", "batched_distance"]
 
 _MOVES = [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2)]
-# one LRU of distance fields shared by every GeodesicGrid: (grid id, goal cell) -> (float32 dist, int32 pred);
-# ~0.3 MB per field at 5 cm cells, so 512 fields stay under ~160 MB however many houses are open
+# one LRU of distance fields shared by every GeodesicGrid: (grid id, goal cell) -> [float32 dist, int32 pred or
+# None until a shortest path needs it]; ~0.2-0.4 MB per field at 5 cm cells, so 512 fields stay under ~200 MB
 FIELD_CACHE_SIZE = 512
-_FIELDS: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+_FIELDS: OrderedDict[tuple[int, int], list] = OrderedDict()
+
+
+@numba.njit(cache=True)
+def _dijkstra_classes(indptr, indices, wclass, wvals, qoff, src):  # pragma: no cover - compiled
+    """Float64 distances [n] from ``src`` over a CSR graph whose edge lengths take the few values ``wvals``
+    [C] (``wclass`` [E]: each edge's index into them; ``qoff`` [C+1]: queue offsets, class c has
+    ``qoff[c+1] - qoff[c]`` edges). Label-setting Dijkstra with one FIFO per class: the keys pushed to a class
+    queue are ``d(u) + w_c`` for nodes u settled in increasing order, so each queue is sorted and the next
+    node is the smallest live head (stale entries skipped); each edge is relaxed once, so a queue never holds
+    more than its class's edges."""
+    n = indptr.shape[0] - 1
+    C = wvals.shape[0]
+    dist = np.full(n, np.inf)
+    done = np.zeros(n, np.bool_)
+    qnode = np.empty(qoff[C], np.int64)
+    qkey = np.empty(qoff[C], np.float64)
+    head = qoff[:C].copy()
+    tail = qoff[:C].copy()
+    dist[src] = 0.0
+    u, du = src, 0.0
+    while u >= 0:
+        done[u] = True
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            if done[v]:
+                continue
+            c = wclass[e]
+            nd = du + wvals[c]
+            if nd < dist[v]:
+                dist[v] = nd
+                qnode[tail[c]] = v
+                qkey[tail[c]] = nd
+                tail[c] += 1
+        u = -1
+        while True:  # the smallest live head over the class queues
+            best, bc = np.inf, -1
+            for c in range(C):
+                if head[c] < tail[c] and qkey[head[c]] < best:
+                    best, bc = qkey[head[c]], c
+            if bc < 0:
+                break
+            v = qnode[head[bc]]
+            head[bc] += 1
+            if not done[v] and best == dist[v]:
+                u, du = v, best
+                break
+    return dist
 
 
 class GeodesicGrid:
@@ -76,6 +131,11 @@ class GeodesicGrid:
         # otherwise convert the whole matrix on every call
         self.graph = csr_matrix((np.concatenate(w).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
                                 shape=(nx * nz, nx * nz)).astype(np.float64)
+        # the few distinct edge lengths and each edge's class (``_dijkstra_classes``)
+        self._wvals, wclass = np.unique(self.graph.data, return_inverse=True)
+        self._wclass = wclass.astype(np.int8).reshape(-1)
+        self._qoff = np.concatenate([[0], np.cumsum(np.bincount(self._wclass, minlength=len(self._wvals)))])
+        self._qoff = self._qoff.astype(np.int64)
         # nearest free cell of every cell (to snap points that sit in a blocked cell)
         _, (ni, nj) = ndimage.distance_transform_edt(~self.free, return_indices=True)
         self._snap = (ni * nz + nj).reshape(-1)
@@ -92,18 +152,38 @@ class GeodesicGrid:
 
     def field_of_cell(self, g: int) -> tuple[np.ndarray, np.ndarray]:
         """``field`` from the flat (free, snapped) goal cell ``g``: float32 distances [nx*nz], int32 preds."""
+        f = self._cached(g)
+        if f is None or f[1] is None:
+            # directed: the matrix already holds both directions of every edge (see the module docstring)
+            d, pred = dijkstra(self.graph, directed=True, indices=g, return_predecessors=True)
+            d[~self.free.reshape(-1)] = np.inf
+            if f is None:
+                f = self._store(g, d.astype(np.float32))
+            f[1] = pred.astype(np.int32)  # (a cached distance field is kept: the same values)
+        return f[0], f[1]
+
+    def distance_field_of_cell(self, g: int) -> np.ndarray:
+        """Float32 distances [nx*nz] (inf unreachable or blocked) from the flat goal cell ``g`` (no preds)."""
+        f = self._cached(g)
+        if f is None:
+            d = _dijkstra_classes(self.graph.indptr, self.graph.indices, self._wclass, self._wvals, self._qoff,
+                                  int(g))
+            d[~self.free.reshape(-1)] = np.inf
+            f = self._store(g, d.astype(np.float32))
+        return f[0]
+
+    def _cached(self, g: int) -> list | None:
         key = (id(self), g)
         f = _FIELDS.get(key)
         if f is not None:
             _FIELDS.move_to_end(key)
-            return f
-        # directed: the matrix already holds both directions of every edge (see the module docstring)
-        d, pred = dijkstra(self.graph, directed=True, indices=g, return_predecessors=True)
-        d[~self.free.reshape(-1)] = np.inf
-        _FIELDS[key] = out = (d.astype(np.float32), pred.astype(np.int32))
+        return f
+
+    def _store(self, g: int, d: np.ndarray) -> list:
+        _FIELDS[(id(self), g)] = f = [d, None]
         while len(_FIELDS) > FIELD_CACHE_SIZE:
             _FIELDS.popitem(last=False)
-        return out
+        return f
 
     def __del__(self) -> None:
         for key in [k for k in _FIELDS if k[0] == id(self)]:
@@ -117,9 +197,9 @@ class GeodesicGrid:
         """
         pts = np.asarray(points_xz, np.float64).reshape(-1, 2)
         goal = np.asarray(goal_xz, np.float64).reshape(2)
-        d, _ = self.field(goal)
         c = self.cell_index(pts)
         gc = int(self.cell_index(goal[None])[0])
+        d = self.distance_field_of_cell(gc)
         out = d[c].astype(np.float64)
         same = c == gc
         out[same] = np.hypot(pts[same, 0] - goal[0], pts[same, 1] - goal[1])
@@ -183,7 +263,7 @@ def batched_distance(geos: list[GeodesicGrid], points_xz: np.ndarray, goals_xz: 
     dist = np.empty((K, P), np.float32)
     for k, g in enumerate(geos):  # per agent: two gathers (its snap table and its goal's distance field)
         cells[k] = g._snap[flat[k]]
-        dist[k] = g.field_of_cell(int(cells[k, P]))[0][cells[k, :P]]
+        dist[k] = g.distance_field_of_cell(int(cells[k, P]))[cells[k, :P]]
     out = dist.astype(np.float64)
     same = cells[:, :P] == cells[:, P:]
     if same.any():
