@@ -133,9 +133,14 @@ class LowLevelController:
         s = self.sim.settings
         pos, yaw = self.sim.positions[idx], self.sim.yaws[idx]
         n_turn, act, n_fwd = turn_plan(pos, yaw, target, s.turn_angle_deg, s.forward_step_m)
-        for t in range(int(n_turn.max()) if n_turn.numel() else 0):
-            a = n_turn > t
-            self._step(idx[a], act[a])
+        turn_steps = getattr(self.sim, "turn_steps", None)  # optional batched turns (HouseSim): same yaws
+        if turn_steps is not None:
+            turn_steps(idx, n_turn, act)
+            self.num_low_level_steps += int(n_turn.sum())
+        else:
+            for t in range(int(n_turn.max()) if n_turn.numel() else 0):
+                a = n_turn > t
+                self._step(idx[a], act[a])
         use_tryout = self.tryout and not s.allow_sliding
         remaining = n_fwd.clone()
         blocked = torch.zeros_like(remaining, dtype=torch.bool)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from etp_rl.sim.base import MOVE_FORWARD, NUM_VIEWS, SimSettings, Simulator
+from etp_rl.sim.base import MOVE_FORWARD, NUM_VIEWS, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
 from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
 from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.motion import step_motion
@@ -178,6 +178,29 @@ class HouseSim(Simulator):
         self._pos[idx], self._yaw[idx] = pos, yaw
         self.collision_count[idx] += collided.long()
         return collided
+
+    def turn_steps(self, idx: torch.Tensor, counts: torch.Tensor, actions: torch.Tensor) -> None:
+        """Turn agents ``idx`` [K] ``counts`` [K] times by ``actions`` [K] (TURN_LEFT / TURN_RIGHT): the same yaws
+        as ``counts.max()`` calls of ``step(idx[counts > t], actions[counts > t])`` (turns never collide, so the
+        collision counters stay), without their per-call overhead. Used by ``nav.controller`` when present."""
+        idx = self._idx(idx)
+        counts = torch.as_tensor(counts).reshape(-1).long()
+        actions = torch.as_tensor(actions).reshape(-1).long()
+        if not (counts.shape[0] == actions.shape[0] == idx.shape[0]):
+            raise ValueError(f"turn_steps: {idx.shape[0]} agent ids, {counts.shape[0]} counts, {actions.shape[0]} "
+                             f"actions")
+        bad = ((actions != TURN_LEFT) & (actions != TURN_RIGHT) & (counts > 0)) | (counts < 0)
+        if bool(bad.any()):
+            raise ValueError(f"turn_steps: needs TURN_LEFT (2) / TURN_RIGHT (3) and counts >= 0; got actions "
+                             f"{actions[bad].tolist()}, counts {counts[bad].tolist()} for agents {idx[bad].tolist()}")
+        turn = math.radians(self.settings.turn_angle_deg)
+        yaw = self._yaw[idx]
+        left = actions == TURN_LEFT
+        for t in range(int(counts.max()) if counts.numel() else 0):
+            a = counts > t
+            y = yaw[a]  # step_motion's turn: yaw +/- turn, wrapped (elementwise, so the same bits)
+            yaw[a] = torch.remainder(torch.where(left[a], y + turn, y - turn), 2 * math.pi)
+        self._yaw[idx] = yaw
 
     def panorama(self, idx: torch.Tensor, timings: dict[str, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         idx = self._idx(idx)
