@@ -1,5 +1,6 @@
 """``restack_scenes`` (the incremental re-stack behind ``HouseSim.reset_agents``) equals ``stack_scenes``
-tensor for tensor over a random sequence of partial scene changes, and never modifies the previous batch."""
+tensor for tensor over a random sequence of partial scene changes, and modifies the previous batch only in its
+rasters, only when asked (``rasters_in_place``)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,8 @@ def _assert_same(a: SceneBatch, b: SceneBatch) -> None:
             assert x == y, f
 
 
-def test_restack_equals_stack_over_partial_changes():
+@pytest.mark.parametrize("in_place", [False, True])
+def test_restack_equals_stack_over_partial_changes(in_place):
     sim = HouseSim("house_default", 1)
     pool = [sim.assets(s).tensors for s in sim.world.scene_ids("val_unseen")[:6]]
     pool += [scene_tensors(h, occupancy_grid(h, sim.world.grid_cell_m)) for h in (box_room(), two_rooms())]
@@ -41,10 +43,11 @@ def test_restack_equals_stack_over_partial_changes():
             new[int(k)] = pool[int(rng.integers(0, hi))]
         snapshot = {f: getattr(batch, f).clone() for f in SceneBatch.__dataclass_fields__
                     if isinstance(getattr(batch, f), torch.Tensor)}
-        got = restack_scenes(batch, new)
+        got = restack_scenes(batch, new, rasters_in_place=in_place)
         _assert_same(got, stack_scenes(new))
-        for f, t in snapshot.items():  # the previous batch is untouched
-            assert torch.equal(getattr(batch, f), t), f
+        for f, t in snapshot.items():  # the previous batch is untouched (but for its rasters, in place)
+            if not (in_place and f in ("room_grid", "floor")):
+                assert torch.equal(getattr(batch, f), t), f
         kinds["rows"] += got.boxes.shape[1] == batch.boxes.shape[1]
         kinds["rasters_shared"] += got.room_grid is batch.room_grid
         batch, cur = got, new

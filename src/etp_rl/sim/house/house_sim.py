@@ -149,7 +149,7 @@ class HouseSim(Simulator):
             new[b] = sid
             self._slot_geo[b] = None
         if self._batch is None or new != self._scene_ids:
-            self._batch = restack_scenes(self._batch, [self.assets(s).tensors for s in new])
+            self._batch = restack_scenes(self._batch, [self.assets(s).tensors for s in new], rasters_in_place=True)
         self._scene_ids = new
         self._pos[idx] = positions
         self._yaw[idx] = torch.remainder(yaws, 2 * math.pi)

@@ -189,11 +189,15 @@ def _unique(scenes) -> list:
     return list(seen.values())
 
 
-def restack_scenes(prev: SceneBatch | None, scenes: list[SceneTensors]) -> SceneBatch:
+def restack_scenes(prev: SceneBatch | None, scenes: list[SceneTensors], *, rasters_in_place: bool = False
+                   ) -> SceneBatch:
     """``stack_scenes(scenes)``, equal to it tensor for tensor, reusing what ``prev`` (a ``stack_scenes`` or
     ``restack_scenes`` result) already holds: when the padded sizes are unchanged only the rows whose scene
     changed are rewritten (into a copy: ``prev`` itself is not modified), and the per-house rasters are shared
     as they are when the distinct houses (in first-appearance order) and raster sizes are the same.
+    ``rasters_in_place``: when only some distinct houses changed (same count and raster sizes), rewrite just
+    their raster rows in ``prev``'s raster tensors (so ``prev`` and its ``index`` sub-batches change: only for
+    an owner that drops ``prev``, like ``HouseSim``).
 
     Why: ``HouseSim.reset_agents`` restacks the whole batch whenever one agent changes house (~17 ms at B=32,
     mostly the 30 MB of rasters); this makes the common partial reset cost the changed rows only.
@@ -241,9 +245,15 @@ def restack_scenes(prev: SceneBatch | None, scenes: list[SceneTensors]) -> Scene
     shape_g = (len(us), max(s.room_grid.shape[0] for s in us), max(s.room_grid.shape[1] for s in us))
     shape_f = (len(us), max(s.floor.shape[0] for s in us), max(s.floor.shape[1] for s in us))
     prev_us = _unique(prev.sources)
-    if (len(prev_us) == len(us) and all(a is b for a, b in zip(prev_us, us))
-            and tuple(prev.room_grid.shape) == shape_g and tuple(prev.floor.shape) == shape_f):
+    same_shape = tuple(prev.room_grid.shape) == shape_g and tuple(prev.floor.shape) == shape_f  # also same U
+    if same_shape and all(a is b for a, b in zip(prev_us, us)):
         grid, floor = prev.room_grid, prev.floor
+    elif same_shape and rasters_in_place:
+        grid, floor = prev.room_grid, prev.floor
+        for u, (a, b) in enumerate(zip(prev_us, us)):
+            if a is not b:
+                _raster_row(grid, u, b.room_grid)
+                _raster_row(floor, u, b.floor)
     else:
         grid, floor = _rasters(us, "room_grid", shape_g, torch.long), _rasters(us, "floor", shape_f, torch.int32)
     return SceneBatch(
@@ -260,9 +270,13 @@ def _rasters(us: list[SceneTensors], f: str, shape: tuple[int, int, int], dtype:
     """The zero-padded stack [U,NX,NZ] of raster ``f`` of ``us`` (written once: rows, then their zero margins)."""
     out = torch.empty(shape, dtype=dtype)
     for u, s in enumerate(us):
-        r = getattr(s, f)
-        a, b = r.shape
-        out[u, :a, :b] = r
-        out[u, a:] = 0
-        out[u, :a, b:] = 0
+        _raster_row(out, u, getattr(s, f))
     return out
+
+
+def _raster_row(out: torch.Tensor, u: int, r: torch.Tensor) -> None:
+    """Write raster ``r`` [a,b] into row ``u`` of ``out`` [U,NX,NZ], zeroing the rest of the row."""
+    a, b = r.shape
+    out[u, :a, :b] = r
+    out[u, a:] = 0
+    out[u, :a, b:] = 0
