@@ -124,10 +124,11 @@ def time_env(env, steps: int, policy) -> tuple[float, dict[str, float], int]:
         _, td = env.step_and_maybe_reset(policy(td))
     for k in env.timings:
         env.timings[k] = 0.0
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for _ in range(steps):
         out, td = env.step_and_maybe_reset(policy(td))
     dt = time.perf_counter() - t
+    env.cpu_seconds = time.process_time() - c  # process CPU time: far less inflated by other jobs than wall
     return dt, dict(env.timings), out.bytes()
 
 
@@ -142,8 +143,9 @@ def cmd_speed(a) -> None:
                 sps = a.steps * B / dt
                 other = dt - sum(tm.values())
                 split = ", ".join(f"{k} {v / dt:.0%}" for k, v in tm.items() if v > 0) + f", other {other / dt:.0%}"
-                print(f"| {enc} | {ren} | B={B} | {sps:.0f} steps/s | {split} | step td {nbytes / 2**20:.1f} MiB |",
-                      flush=True)
+                cps = a.steps * B / env.cpu_seconds
+                print(f"| {enc} | {ren} | B={B} | {sps:.0f} steps/s ({cps:.0f} per CPU-s) | {split} | step td "
+                      f"{nbytes / 2**20:.1f} MiB |", flush=True)
 
 
 class Rand(torch.nn.Module):
