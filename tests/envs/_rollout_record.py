@@ -27,6 +27,10 @@ CASES: dict[str, tuple[dict, int, int, int]] = {
     "control": ({"back_algo": "control"}, 6, 10, 14),
     "control_noslide_rxr": ({"back_algo": "control", "tryout": True, "sim": {"allow_sliding": False},
                              "expert": {"mode": "rxr"}, "stop_rule": "best_stop_node"}, 4, 10, 10),
+    # RxR-CE-like agent (0.18 m, 30 deg) without sliding: forward steps collide, so tryout runs (14 times)
+    "control_noslide_tryout": ({"back_algo": "control", "tryout": True,
+                                "sim": {"allow_sliding": False, "agent_radius_m": 0.18, "turn_angle_deg": 30.0}},
+                               8, 10, 16),
 }
 _VERBATIM = 128  # tensors with at most this many elements are stored as they are (the rest hashed)
 

@@ -3,7 +3,8 @@
 ``data/house_rollouts_before.pkl.gz`` was recorded with commit d5c8a61 (before the batched geodesics, the
 directed Dijkstra, the lean ``HouseSim.step`` and the incremental scene stacking) by
 ``PYTHONPATH=<d5c8a61 checkout>/src python tests/envs/_rollout_record.py data/house_rollouts_before.pkl.gz``:
-teleport, control, and control without sliding (tryout) + RxR expert + best-stop-node, with resets. Every key
+teleport, control, control without sliding + RxR expert + best-stop-node, and control without sliding for an
+RxR-CE-like agent (0.18 m, 30 deg; its forward steps collide, so tryout runs), with resets. Every key
 of every step (observations, rewards, expert actions, metrics, done flags), the poses, collision counters, the
 low-level path and step count must match.
 """
