@@ -24,7 +24,7 @@ pytestmark = pytest.mark.skipif(not (envs_root() / "house_default" / "r2r" / "va
                                 reason="house_default episodes not generated (run the house world generator)")
 
 sys.path.insert(0, str(Path(__file__).parent))
-import _rollout_record as R  # noqa: E402
+import _rollout_record as R
 
 FIXTURE = Path(__file__).parent / "data" / "house_rollouts_before.pkl.gz"
 

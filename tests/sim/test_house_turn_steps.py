@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from etp_rl.sim.base import SimSettings, TURN_LEFT, TURN_RIGHT
+from etp_rl.sim.base import TURN_LEFT, TURN_RIGHT, SimSettings
 from etp_rl.sim.house import HouseSim
 
 

@@ -48,11 +48,10 @@ def _free_count_kernel(rects, valid, x0, z0, mx, mz, thr, n):  # pragma: no cove
                 r0, r1, r2, r3 = rects[k, j, 0], rects[k, j, 1], rects[k, j, 2], rects[k, j, 3]
                 dx = abs(px - half * (r0 + r2)) - half * (r2 - r0)
                 dz = abs(pz - half * (r1 + r3)) - half * (r3 - r1)
-                dx = dx if dx > zero else zero
-                dz = dz if dz > zero else zero
+                dx = max(zero, dx)
+                dz = max(zero, dz)
                 d2 = dx * dx + dz * dz
-                if d2 < best:
-                    best = d2
+                best = min(best, d2)
             if not np.sqrt(best) >= thr:
                 break
             out[k] = s
