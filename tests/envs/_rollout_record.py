@@ -59,6 +59,16 @@ def make_case_env(name: str):
 
 
 def record(name: str) -> dict:
+    """Records with 1 torch thread, as the fixture was: the perception projections' float sums depend on it."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _record(name)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _record(name: str) -> dict:
     env, steps = make_case_env(name)
     sim = env.sim
     fp = {"scenes": list(env.episodes.scene_ids), "start": _digest(env.episodes.start_pos),
