@@ -111,5 +111,23 @@ def test_learned_predictor_roundtrip_and_candidates(tmp_path):
         LearnedWaypointPredictor.load(tmp_path / "missing.pt")
 
 
+@pytest.mark.parametrize("shape", [(32, 64, 64), (5, 32, 32), (3, 24, 40), (2, 8, 8)])
+def test_free_range_kernel_bit_equal_to_torch(shape):
+    """The fused numba free-range pass equals the eager-torch reference bit for bit, incl. pixels exactly at
+    the thresholds (max range, sensor range) and empty (obstacle-free) columns."""
+    from etp_rl.nav.waypoints.depth_geometric import free_range_per_angle_torch
+
+    K, H, W = shape
+    g = torch.Generator().manual_seed(K * H + W)
+    d = torch.rand(K, 12, 1, H, W, generator=g) * 11.0
+    d[d > 9.99] = 10.0
+    d[0, 0, 0, :, : W // 2] = 10.0 * 0.999  # exactly at the max-range threshold
+    d[-1, 1] = 10.0  # a view that sees nothing
+    kw = dict(hfov_deg=90.0, sensor_height_m=1.25, max_depth_m=10.0)
+    a, b = free_range_per_angle(d, **kw), free_range_per_angle_torch(d, **kw)
+    assert a.dtype == b.dtype == torch.float32 and a.shape == (K, 120)
+    assert torch.equal(a, b)
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+import numba
+import numpy as np
 import torch
 
 from etp_rl.nav.waypoints.base import (
@@ -23,7 +25,70 @@ from etp_rl.nav.waypoints.nms import nms_peaks, sample_in_sector
 from etp_rl.perception.base import PanoramaViews
 from etp_rl.sim.base import Simulator
 
-__all__ = ["DepthGeometricPredictor", "free_range_per_angle", "heatmap_from_free_range"]
+__all__ = ["DepthGeometricPredictor", "free_range_per_angle", "free_range_per_angle_torch",
+           "heatmap_from_free_range"]
+
+
+def _column_geometry(nv: int, h: int, w: int, hfov_deg: float, dev: torch.device):
+    """Row tangents yc [H], range factors sqrt(1 + xc^2) [W] and angle bins [12,W] of the views' columns."""
+    f = (w / 2) / math.tan(math.radians(hfov_deg) / 2)
+    xc = (torch.arange(w, device=dev, dtype=torch.float32) + 0.5 - w / 2) / f  # [W] right = clockwise
+    yc = (torch.arange(h, device=dev, dtype=torch.float32) + 0.5 - h / 2) / f  # [H] down positive
+    cw_deg = -30.0 * torch.arange(nv, device=dev, dtype=torch.float32)[:, None] + torch.rad2deg(torch.atan(xc))
+    bins = torch.remainder(torch.round(cw_deg / 3.0), NUM_ANGLE_BINS).long()  # [12,W]
+    return yc, torch.sqrt(1 + xc * xc), bins
+
+
+def _fill_holes(out: torch.Tensor, max_depth_m: float) -> torch.Tensor:
+    for _ in range(4):  # fill bins no column landed in (small renders) from their neighbours
+        hole = torch.isinf(out)
+        if not hole.any():
+            break
+        out = torch.where(hole, torch.minimum(out.roll(1, 1), out.roll(-1, 1)), out)
+    return out.clamp_max(max_depth_m)
+
+
+def free_range_per_angle_torch(
+    depth: torch.Tensor,
+    *,
+    hfov_deg: float,
+    sensor_height_m: float,
+    max_depth_m: float,
+    obstacle_min_height_m: float = 0.15,
+    obstacle_max_height_m: float = 1.6,
+) -> torch.Tensor:
+    """Eager-torch reference of ``free_range_per_angle`` (same arguments and bits; kept for the tests)."""
+    k, nv, _, h, w = depth.shape
+    yc, sq, bins = _column_geometry(nv, h, w, hfov_deg, depth.device)
+    z = depth[:, :, 0].float()  # [K,12,H,W]
+    height = sensor_height_m - z * yc[:, None]  # hit height above the floor
+    rng = z * sq  # horizontal range
+    hit = (z < max_depth_m * 0.999) & (height > obstacle_min_height_m) & (height < obstacle_max_height_m)
+    col_free = torch.where(hit, rng, torch.full_like(rng, max_depth_m)).amin(2)  # [K,12,W]
+    out = torch.full((k, NUM_ANGLE_BINS), float("inf"), device=depth.device)
+    out.scatter_reduce_(1, bins.flatten()[None].expand(k, -1), col_free.flatten(1), reduce="amin")
+    return _fill_holes(out, max_depth_m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _free_range_kernel(z, yc, sq, bins, thr, hmin, hmax, sensor_h, far, out):  # pragma: no cover - compiled
+    """Per-bin minimum over columns of the nearest obstacle range; float32 throughout, in the torch order."""
+    K, V, H, W = z.shape
+    for k in range(K):
+        for v in range(V):
+            for x in range(W):
+                m = far
+                s = sq[x]
+                for y in range(H):
+                    zz = z[k, v, y, x]
+                    height = sensor_h - zz * yc[y]
+                    if zz < thr and height > hmin and height < hmax:
+                        r = zz * s
+                        if r < m:
+                            m = r
+                b = bins[v, x]
+                if m < out[k, b]:
+                    out[k, b] = m
 
 
 def free_range_per_angle(
@@ -35,27 +100,24 @@ def free_range_per_angle(
     obstacle_min_height_m: float = 0.15,
     obstacle_max_height_m: float = 1.6,
 ) -> torch.Tensor:
-    """Free horizontal range [K,120] (metres) per clockwise 3° bin from z-depth views [K,12,1,H,W]."""
+    """Free horizontal range [K,120] (metres) per clockwise 3° bin from z-depth views [K,12,1,H,W].
+
+    One fused pass per pixel (numba) on CPU, bit-equal to ``free_range_per_angle_torch``: the thresholds are
+    compared in float32, as torch does with Python scalars.
+    """
+    if depth.device.type != "cpu":
+        return free_range_per_angle_torch(depth, hfov_deg=hfov_deg, sensor_height_m=sensor_height_m,
+                                          max_depth_m=max_depth_m, obstacle_min_height_m=obstacle_min_height_m,
+                                          obstacle_max_height_m=obstacle_max_height_m)
     k, nv, _, h, w = depth.shape
-    dev = depth.device
-    f = (w / 2) / math.tan(math.radians(hfov_deg) / 2)
-    xc = (torch.arange(w, device=dev, dtype=torch.float32) + 0.5 - w / 2) / f  # [W] right = clockwise
-    yc = (torch.arange(h, device=dev, dtype=torch.float32) + 0.5 - h / 2) / f  # [H] down positive
-    z = depth[:, :, 0].float()  # [K,12,H,W]
-    height = sensor_height_m - z * yc[:, None]  # hit height above the floor
-    rng = z * torch.sqrt(1 + xc * xc)  # horizontal range
-    hit = (z < max_depth_m * 0.999) & (height > obstacle_min_height_m) & (height < obstacle_max_height_m)
-    col_free = torch.where(hit, rng, torch.full_like(rng, max_depth_m)).amin(2)  # [K,12,W]
-    cw_deg = -30.0 * torch.arange(nv, device=dev, dtype=torch.float32)[:, None] + torch.rad2deg(torch.atan(xc))
-    bins = torch.remainder(torch.round(cw_deg / 3.0), NUM_ANGLE_BINS).long()  # [12,W]
-    out = torch.full((k, NUM_ANGLE_BINS), float("inf"), device=dev)
-    out.scatter_reduce_(1, bins.flatten()[None].expand(k, -1), col_free.flatten(1), reduce="amin")
-    for _ in range(4):  # fill bins no column landed in (small renders) from their neighbours
-        hole = torch.isinf(out)
-        if not hole.any():
-            break
-        out = torch.where(hole, torch.minimum(out.roll(1, 1), out.roll(-1, 1)), out)
-    return out.clamp_max(max_depth_m)
+    yc, sq, bins = _column_geometry(nv, h, w, hfov_deg, depth.device)
+    z = depth[:, :, 0].float().contiguous()
+    out = torch.full((k, NUM_ANGLE_BINS), float("inf"))
+    f32 = np.float32
+    _free_range_kernel(z.numpy(), yc.numpy(), sq.numpy(), bins.numpy(), f32(max_depth_m * 0.999),
+                       f32(obstacle_min_height_m), f32(obstacle_max_height_m), f32(sensor_height_m),
+                       f32(max_depth_m), out.numpy())
+    return _fill_holes(out, max_depth_m)
 
 
 def heatmap_from_free_range(
