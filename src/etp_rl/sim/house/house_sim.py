@@ -12,7 +12,7 @@ import torch
 from etp_rl.sim.base import MOVE_FORWARD, NUM_VIEWS, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
 from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
 from etp_rl.sim.house.layout import House
-from etp_rl.sim.house.motion import step_motion
+from etp_rl.sim.house.motion import step_motion, turned_yaw
 from etp_rl.sim.house.occupancy import OccupancyGrid, clearance_np, obstacle_rects, occupancy_grid
 from etp_rl.sim.house.render import render_panorama
 from etp_rl.sim.house.render_numba import render_panorama_numba
@@ -193,13 +193,10 @@ class HouseSim(Simulator):
         if bool(bad.any()):
             raise ValueError(f"turn_steps: needs TURN_LEFT (2) / TURN_RIGHT (3) and counts >= 0; got actions "
                              f"{actions[bad].tolist()}, counts {counts[bad].tolist()} for agents {idx[bad].tolist()}")
-        turn = math.radians(self.settings.turn_angle_deg)
         yaw = self._yaw[idx]
-        left = actions == TURN_LEFT
         for t in range(int(counts.max()) if counts.numel() else 0):
-            a = counts > t
-            y = yaw[a]  # step_motion's turn: yaw +/- turn, wrapped (elementwise, so the same bits)
-            yaw[a] = torch.remainder(torch.where(left[a], y + turn, y - turn), 2 * math.pi)
+            a = counts > t  # step_motion's own turn (elementwise, so the same bits)
+            yaw[a] = turned_yaw(yaw[a], actions[a], self.settings.turn_angle_deg)
         self._yaw[idx] = yaw
 
     def panorama(self, idx: torch.Tensor, timings: dict[str, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -19,9 +19,17 @@ import torch
 
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
-__all__ = ["forward_vectors", "step_motion"]
+__all__ = ["forward_vectors", "step_motion", "turned_yaw"]
 
 _SUB_M = 0.01
+
+
+def turned_yaw(yaw: torch.Tensor, actions: torch.Tensor, turn_angle_deg: float) -> torch.Tensor:
+    """Yaws [K] after ``actions`` [K]: TURN_LEFT adds, TURN_RIGHT subtracts the turn angle; wrapped to [0, 2 pi)."""
+    turn = math.radians(turn_angle_deg)
+    yaw = torch.where(actions == TURN_LEFT, yaw + turn, yaw)
+    yaw = torch.where(actions == TURN_RIGHT, yaw - turn, yaw)
+    return torch.remainder(yaw, 2 * math.pi)
 
 
 def forward_vectors(yaw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -95,11 +103,7 @@ def step_motion(rects: torch.Tensor, valid: torch.Tensor, pos: torch.Tensor, yaw
     Returns new positions [K,3], new yaws [K] (wrapped to [0, 2 pi)) and ``collided`` [K] bool.
     """
     pos = pos.clone()
-    yaw = yaw.clone()
-    turn = math.radians(turn_angle_deg)
-    yaw = torch.where(actions == TURN_LEFT, yaw + turn, yaw)
-    yaw = torch.where(actions == TURN_RIGHT, yaw - turn, yaw)
-    yaw = torch.remainder(yaw, 2 * math.pi)
+    yaw = turned_yaw(yaw, actions, turn_angle_deg)
     collided = torch.zeros(pos.shape[0], dtype=torch.bool)
     fwd = torch.nonzero(actions == MOVE_FORWARD).squeeze(1)
     if fwd.numel():

@@ -65,6 +65,18 @@ def _shade(c, shade, f255):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
+def _slab(bx0, bz0, bx1, bz1, ox, oz, jx, jz):
+    """Ray/box slab test of one column ray (inverse direction ``jx, jz``): entry, exit, x-face (``render._slab``)."""
+    t1 = (bx0 - ox) * jx
+    t2 = (bx1 - ox) * jx
+    tminx, tmaxx = min(t1, t2), max(t1, t2)
+    t3 = (bz0 - oz) * jz
+    t4 = (bz1 - oz) * jz
+    tminz, tmaxz = min(t3, t4), max(t3, t4)
+    return max(tminx, tminz), min(tmaxx, tmaxz), tminx > tminz
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False)
 def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_origin, room_type, floor, floor_origin,
                    pos, dx, dz, ix, iz, yc, yck, inv_yc, sfc, sft, ceil_row, wall_tab,
                    nw, num_layers, num_views, grid_cell, floor_texel, floor_nx, floor_nz, grid_nx, grid_nz, num_types,
@@ -125,16 +137,7 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                 bx0, bz0, bx1, bz1 = boxes[k, s, 0], boxes[k, s, 2], boxes[k, s, 3], boxes[k, s, 5]
                 vs = valid[k, s]
                 for w in range(W):
-                    jx, jz = ix[k, r0 + w], iz[k, r0 + w]
-                    t1 = (bx0 - ox) * jx
-                    t2 = (bx1 - ox) * jx
-                    tminx, tmaxx = min(t1, t2), max(t1, t2)
-                    t3 = (bz0 - oz) * jz
-                    t4 = (bz1 - oz) * jz
-                    tminz, tmaxz = min(t3, t4), max(t3, t4)
-                    xface = tminx > tminz
-                    tin = max(tminx, tminz)
-                    tout = min(tmaxx, tmaxz)
+                    tin, tout, xface = _slab(bx0, bz0, bx1, bz1, ox, oz, ix[k, r0 + w], iz[k, r0 + w])
                     if s == 0:
                         wxf[w] = xface
                     if vs and tout > tin and tout > eps_out and tin < sw[w]:
@@ -152,18 +155,10 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                     continue
                 bx0, bz0, bx1, bz1 = boxes[k, s, 0], boxes[k, s, 2], boxes[k, s, 3], boxes[k, s, 5]
                 for w in range(W):
-                    jx, jz = ix[k, r0 + w], iz[k, r0 + w]
-                    t1 = (bx0 - ox) * jx
-                    t2 = (bx1 - ox) * jx
-                    tminx, tmaxx = min(t1, t2), max(t1, t2)
-                    t3 = (bz0 - oz) * jz
-                    t4 = (bz1 - oz) * jz
-                    tminz, tmaxz = min(t3, t4), max(t3, t4)
-                    tin = max(tminx, tminz)
-                    tout = min(tmaxx, tmaxz)
+                    tin, tout, xface = _slab(bx0, bz0, bx1, bz1, ox, oz, ix[k, r0 + w], iz[k, r0 + w])
                     tin_a[w] = max(tin, s_min) if (tout > tin and tout > eps_out and tin < sw[w]) else inf
                     tout_a[w] = tout
-                    xf_a[w] = tminx > tminz
+                    xf_a[w] = xface
                 for w in range(W):
                     si = tin_a[w]
                     if si < l_in[L - 1, w]:
