@@ -58,14 +58,19 @@ def make_case_env(name: str):
     return env, steps
 
 
-def record(name: str) -> dict:
-    """Records with 1 torch thread, as the fixture was: the perception projections' float sums depend on it."""
+def one_thread(fn, *args):
+    """``fn(*args)`` with 1 torch thread, as the fixtures were recorded: the perception projections' float sums
+    depend on the thread count."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _record(name)
+        return fn(*args)
     finally:
         torch.set_num_threads(threads)
+
+
+def record(name: str) -> dict:
+    return one_thread(_record, name)
 
 
 def _record(name: str) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -61,8 +62,23 @@ def test_cropped_distances_equal_full(seed: int) -> None:
     assert checked >= 9
 
 
+def _reference_observe(m: TopoMap, i, g, node, view, pos, real, generator) -> None:
+    """``TopoMap._observe`` as first written in torch (before the numba kernels)."""
+    cnt = m.g_cnt[i, g]
+    m.g_sum[i, g] += pos
+    m.g_cnt[i, g] = cnt + 1
+    keep = cnt < m.M
+    if bool(keep.any()):
+        k = cnt[keep].long()
+        m.g_obs[i[keep], g[keep], k] = torch.stack([node[keep], view[keep]], -1)
+    m.g_front[i, g, node] = True
+    u = torch.rand(i.shape[0], generator=generator)
+    take = u * (cnt + 1) < 1.0
+    m.g_real[i[take], g[take]] = real[take]
+
+
 def _reference_add_candidates(m: TopoMap, idx, node, cand_pos, cand_view, cand_mask, generator) -> None:
-    """``TopoMap.add_candidates`` as first written (one pass per candidate slot for all three rules)."""
+    """``TopoMap.add_candidates`` as first written in torch (one pass per candidate slot for all three rules)."""
     cand_real = cand_pos
     K, C = cand_mask.shape
     ar_v = torch.arange(m.Nv)
@@ -90,7 +106,7 @@ def _reference_add_candidates(m: TopoMap, idx, node, cand_pos, cand_view, cand_m
         dgmin, gj = dg.min(1)
         merge = rest & (dgmin < m.radius)
         if bool(merge.any()):
-            m._observe(i[merge], gj[merge], n[merge], view[merge], p[merge], real[merge], generator)
+            _reference_observe(m, i[merge], gj[merge], n[merge], view[merge], p[merge], real[merge], generator)
         new = rest & ~merge
         if bool(new.any()):
             ii = i[new]
@@ -105,18 +121,19 @@ def _reference_add_candidates(m: TopoMap, idx, node, cand_pos, cand_view, cand_m
             m.g_cnt[ii, slot] = 0
             m.g_obs[ii, slot] = -1
             m.g_front[ii, slot] = False
-            m._observe(ii, slot, n[sel], view[sel], p[sel], real[sel], generator)
+            _reference_observe(m, ii, slot, n[sel], view[sel], p[sel], real[sel], generator)
 
 
 _STATE = ("vis_pos", "vis_n", "adj", "view_cand", "g_alive", "g_sum", "g_cnt", "g_real", "g_obs", "g_front",
           "overflow")
 
 
-@pytest.mark.parametrize("seed", [0, 3])
-def test_add_candidates_equals_reference(seed: int) -> None:
-    """Same map state and the same generator stream as the per-slot original, incl. ghost overflow (Ng small)."""
+@pytest.mark.parametrize("seed,lattice,Ng", [(0, True, 7), (3, True, 7), (1, False, 7), (2, False, 40)])
+def test_add_candidates_equals_reference(seed: int, lattice: bool, Ng: int) -> None:
+    """Same map state and the same generator stream as the per-slot torch original: on a lattice (exact ties in
+    every min, ghost overflow with Ng small) and at continuous positions (distances near the merge radius)."""
     g = torch.Generator().manual_seed(seed)
-    B, Nv, Ng = 5, 10, 7
+    B, Nv = 5, 10
     maps = [TopoMap(B, Nv, Ng, 3), TopoMap(B, Nv, Ng, 3)]
     gens = [torch.Generator().manual_seed(seed + 100), torch.Generator().manual_seed(seed + 100)]
     idx = torch.arange(B)
@@ -126,6 +143,9 @@ def test_add_candidates_equals_reference(seed: int) -> None:
         C = 6
         ang = torch.randint(0, 8, (B, C), generator=g).float() * (torch.pi / 4)
         dist = torch.randint(0, 5, (B, C), generator=g).float() * 0.4 + 0.2
+        if not lattice:
+            ang = ang + torch.rand(B, C, generator=g) * 0.3
+            dist = dist + torch.rand(B, C, generator=g) * 0.45
         cpos = pos[:, None] + torch.stack([dist * ang.sin(), torch.zeros(B, C), dist * ang.cos()], -1)
         view = torch.randint(0, 12, (B, C), generator=g)
         mask = torch.rand(B, C, generator=g) < 0.85
@@ -144,7 +164,25 @@ def test_add_candidates_equals_reference(seed: int) -> None:
             m.consume(idx, ghost)
         pos = gpos
         node = [m.add_node(idx, pos, torch.full((B,), t + 2), front) for m in maps][0]
-    assert int(maps[0].overflow.sum()) > 0  # the overflow path was exercised
+    if Ng < 10:
+        assert int(maps[0].overflow.sum()) > 0  # the overflow path was exercised
+
+
+def test_kernel_norm_is_torch_vector_norm() -> None:
+    """The kernels' float32 distance is bit-equal to torch's CPU ``norm(dim=-1)`` (merge decisions depend on it)."""
+    import numba
+
+    from etp_rl.nav.topo_map_kernels import _norm3
+
+    @numba.njit
+    def norms(x):
+        out = np.empty(len(x), np.float32)
+        for t in range(len(x)):
+            out[t] = _norm3(x[t, 0], x[t, 1], x[t, 2])
+        return out
+
+    x = torch.randn(100_000, 3, generator=torch.Generator().manual_seed(0)) * torch.logspace(-3, 2, 100_000)[:, None]
+    assert np.array_equal(norms(x.numpy()), x.norm(dim=-1).numpy())
 
 
 if __name__ == "__main__":

@@ -8,17 +8,25 @@ it; else within ``merge_radius_m`` of an alive ghost's mean position it merges (
 ghost is consumed. Graph distances are all-pairs shortest paths over visited nodes (batched Floyd–Warshall);
 a ghost is reached through its best front: d(v, g) = min_f sp(v, f) + |f − g|.
 
-The only Python loops are over the ≤ 5 candidates of a step and the Nv pivots of Floyd–Warshall (batched
-over B); none run over nodes of a map.
+Candidates are merged by the numba kernels of ``topo_map_kernels`` (in place on this map's arrays, one call per
+candidate slot); the only Python loop here is over the Nv pivots of Floyd–Warshall (batched over B).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
+from etp_rl.nav import topo_map_kernels as K_
+
 __all__ = ["TopoMap", "floyd_warshall", "MAX_DIST", "MAX_STEP"]
+
+
+def _np(t: torch.Tensor, dtype) -> np.ndarray:
+    """A contiguous numpy array of ``t`` (a view when it already is one of ``dtype``) for the kernels."""
+    return np.ascontiguousarray(t.detach().numpy(), dtype=dtype)
 
 MAX_DIST = 30.0  # m, distance scale of pos_fts / pair_dist (spec §3)
 MAX_STEP = 10.0  # hop scale of pos_fts
@@ -144,74 +152,25 @@ class TopoMap:
         if cand_real is None:
             cand_real = cand_pos
         K, C = cand_mask.shape
-        ar_v = torch.arange(self.Nv)
-        self.view_cand[idx[:, None].expand(K, C)[cand_mask], node[:, None].expand(K, C)[cand_mask],
-                       cand_view[cand_mask]] = True
-        # 1) near a visited node (other than the current one) -> edge, no ghost. Visited nodes do not change
-        # while candidates are added, so this test runs for all candidates at once; an edge's weight is the
-        # distance between its two nodes, so repeated pairs write the same value.
-        vmask = (ar_v[None] < self.vis_n[idx, None]) & (ar_v[None] != node[:, None])  # [K,Nv]
-        dv = torch.where(vmask[:, None], (self.vis_pos[idx][:, None] - cand_pos[:, :, None]).norm(dim=-1), INF)
-        dvmin, vj = dv.min(2)  # [K,C]
-        near_v = cand_mask & (dvmin < self.radius)
-        if bool(near_v.any()):
-            kk, cc = near_v.nonzero(as_tuple=True)
-            ii, nn, jj = idx[kk], node[kk], vj[kk, cc]
-            w = (self.vis_pos[ii, nn] - self.vis_pos[ii, jj]).norm(dim=-1)
-            w = torch.minimum(w, self.adj[ii, nn, jj])
-            self.adj[ii, nn, jj] = w
-            self.adj[ii, jj, nn] = w
-        rest_all = cand_mask & ~near_v
-        for c in range(C):  # candidates in slot order, batched over K (ghosts change from one to the next; the
-            # reservoir draws of one slot are taken together, so the slots cannot be packed per map)
-            rest = rest_all[:, c]
-            if not bool(rest.any()):
-                continue
-            i, n, p = idx[rest], node[rest], cand_pos[rest, c]
-            real, view = cand_real[rest, c], cand_view[rest, c]
-            # 2) near an alive ghost -> merge
-            gpos = self.ghost_pos_of(i)
-            dg = torch.where(self.g_alive[i], (gpos - p[:, None]).norm(dim=-1), INF)
-            dgmin, gj = dg.min(1)
-            merge = dgmin < self.radius
-            # 3) otherwise a new ghost in the first free slot
-            new = ~merge
-            sel_m = merge.nonzero().squeeze(1)
-            sel_n = new.nonzero().squeeze(1)
-            if sel_n.numel():
-                ii = i[sel_n]
-                free = ~self.g_alive[ii]
-                has = free.any(1)
-                if not bool(has.all()):
-                    self.overflow[ii[~has]] += 1
-                slot = free.float().argmax(1)
-                ii, slot, sel_n = ii[has], slot[has], sel_n[has]
-                self.g_alive[ii, slot] = True
-                self.g_sum[ii, slot] = 0
-                self.g_cnt[ii, slot] = 0
-                self.g_obs[ii, slot] = -1
-                self.g_front[ii, slot] = False
-                gj = gj.clone()
-                gj[sel_n] = slot
-            # one observation call, merged rows first (the order of the reservoir draws)
-            sel = torch.cat([sel_m, sel_n])
-            if sel.numel():
-                self._observe(i[sel], gj[sel], n[sel], view[sel], p[sel], real[sel], generator)
-
-    def _observe(self, i, g, node, view, pos, real, generator) -> None:
-        """One more observation of ghosts ``g`` of maps ``i``: running mean, obs list, fronts, real position."""
-        cnt = self.g_cnt[i, g]
-        self.g_sum[i, g] += pos
-        self.g_cnt[i, g] = cnt + 1
-        keep = cnt < self.M
-        if bool(keep.any()):
-            k = cnt[keep].long()
-            self.g_obs[i[keep], g[keep], k] = torch.stack([node[keep], view[keep]], -1)
-        self.g_front[i, g, node] = True
-        # reservoir sampling: the stored real position is uniform over all observations (reference: random pick)
-        u = torch.rand(i.shape[0], generator=generator)
-        take = u * (cnt + 1) < 1.0
-        self.g_real[i[take], g[take]] = real[take]
+        idx_n, node_n = _np(idx, np.int64), _np(node, np.int64)
+        pos_n, real_n = _np(cand_pos, np.float32), _np(cand_real, np.float32)
+        view_n, mask_n = _np(cand_view, np.int64), _np(cand_mask, np.bool_)
+        radius = np.float32(self.radius)
+        rest = np.empty((K, C), np.bool_)
+        K_.mark_and_link(self.view_cand.numpy(), self.adj.numpy(), self.vis_pos.numpy(), self.vis_n.numpy(),
+                         idx_n, node_n, pos_n, view_n, mask_n, radius, rest)
+        # candidates in slot order, batched over K: ghosts change from one slot to the next, and the reservoir
+        # draws of one slot are one torch.rand call between the two kernels
+        sel_k, sel_g = np.empty(K, np.int64), np.empty(K, np.int64)
+        g_alive, g_sum, g_cnt, g_obs = self.g_alive.numpy(), self.g_sum.numpy(), self.g_cnt.numpy(), self.g_obs.numpy()
+        g_front, g_real = self.g_front.numpy(), self.g_real.numpy()
+        for c in np.flatnonzero(rest.any(0)).tolist():
+            n_sel = K_.slot_decide(c, rest, idx_n, pos_n, g_alive, g_sum, g_cnt, g_obs, g_front,
+                                   self.overflow.numpy(), radius, sel_k, sel_g)
+            if n_sel:
+                u = torch.rand(n_sel, generator=generator).numpy()
+                K_.slot_observe(c, n_sel, sel_k, sel_g, u, idx_n, node_n, pos_n, real_n, view_n, g_sum, g_cnt,
+                                g_obs, g_front, g_real)
 
     def consume(self, idx: torch.Tensor, ghost: torch.Tensor) -> None:
         """Delete ghost slots ``ghost`` [K] of maps ``idx`` [K] (``consume_ghost``)."""

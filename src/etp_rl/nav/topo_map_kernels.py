@@ -1,0 +1,145 @@
+"""Numba kernels of ``TopoMap.add_candidates``: the per-candidate merge rules over the map's own arrays.
+
+Why: written in torch, one step's candidate handling is ~150 small tensor ops (a few µs each, whatever B is), and
+it was the largest share of ``TopoNavEnv``'s step on the MP3D graphs (up to 13 candidates per step). The kernels
+work in place on numpy views of the ``TopoMap`` tensors and give bit-identical maps: distances are float32
+fused multiply-add chains as torch's ``vector_norm`` computes them on CPU (:func:`_norm3`), every min keeps the
+first minimum, and the reservoir draws stay one ``torch.rand`` per candidate slot in the same order (merged rows
+first, then new ghosts), drawn by the caller between :func:`slot_decide` and :func:`slot_observe`.
+``tests/nav/test_topo_map_kernels.py`` compares against the torch version.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["mark_and_link", "slot_decide", "slot_observe"]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _fma32(a, b, c):
+    # float32 fma: a*b is exact in float64 (24+24 bits), so one float64 add and one rounding to float32
+    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _norm3(x, y, z):
+    """‖(x, y, z)‖ in float32 exactly as torch's CPU ``vector_norm`` (an fma chain, then sqrt)."""
+    acc = np.float32(x * x)
+    acc = _fma32(y, y, acc)
+    acc = _fma32(z, z, acc)
+    return np.float32(np.sqrt(acc))
+
+
+@numba.njit(cache=True, nogil=True)
+def mark_and_link(view_cand, adj, vis_pos, vis_n, idx, node, cand_pos, cand_view, cand_mask, radius, rest):
+    """Flag the candidates' views, link candidates near another visited node, and mark the rest.
+
+    ``view_cand`` [B,Nv,12] bool, ``adj`` [B,Nv,Nv] f32, ``vis_pos`` [B,Nv,3] f32, ``vis_n`` [B] (maps' arrays,
+    written in place); ``idx``, ``node`` [K]; ``cand_pos`` [K,C,3] f32, ``cand_view`` [K,C], ``cand_mask`` [K,C];
+    ``radius`` f32; ``rest`` [K,C] bool out: valid candidates not near a visited node (they go to the ghosts).
+    """
+    K, C = cand_mask.shape
+    for k in range(K):
+        i, n = idx[k], node[k]
+        for c in range(C):
+            rest[k, c] = False
+            if not cand_mask[k, c]:
+                continue
+            view_cand[i, n, cand_view[k, c]] = True
+            best, bj = np.float32(np.inf), 0
+            for j in range(vis_n[i]):
+                if j == n:
+                    continue
+                d = _norm3(vis_pos[i, j, 0] - cand_pos[k, c, 0], vis_pos[i, j, 1] - cand_pos[k, c, 1],
+                           vis_pos[i, j, 2] - cand_pos[k, c, 2])
+                if d < best:
+                    best, bj = d, j
+            if best < radius:
+                w = _norm3(vis_pos[i, n, 0] - vis_pos[i, bj, 0], vis_pos[i, n, 1] - vis_pos[i, bj, 1],
+                           vis_pos[i, n, 2] - vis_pos[i, bj, 2])
+                w = min(w, adj[i, n, bj])
+                adj[i, n, bj] = w
+                adj[i, bj, n] = w
+            else:
+                rest[k, c] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def slot_decide(c, rest, idx, cand_pos, g_alive, g_sum, g_cnt, g_obs, g_front, overflow, radius, sel_k, sel_g):
+    """Candidate slot ``c`` of every map: merge into the nearest alive ghost within ``radius``, else open a new
+    ghost in the first free slot (cleared here; a map without one counts an ``overflow``).
+
+    Writes the rows to observe into ``sel_k`` / ``sel_g`` [K] (merged rows first, then new ghosts, each in row
+    order: the order of the reservoir draws) and returns how many there are.
+    """
+    K = rest.shape[0]
+    Ng = g_alive.shape[1]
+    n_sel = 0
+    new_k = np.empty(K, np.int64)
+    n_new = 0
+    for k in range(K):
+        if not rest[k, c]:
+            continue
+        i = idx[k]
+        px, py, pz = cand_pos[k, c, 0], cand_pos[k, c, 1], cand_pos[k, c, 2]
+        best, bg = np.float32(np.inf), 0
+        for g in range(Ng):
+            if not g_alive[i, g]:
+                continue
+            cnt = max(g_cnt[i, g], np.float32(1.0))
+            d = _norm3(g_sum[i, g, 0] / cnt - px, g_sum[i, g, 1] / cnt - py, g_sum[i, g, 2] / cnt - pz)
+            if d < best:
+                best, bg = d, g
+        if best < radius:
+            sel_k[n_sel] = k
+            sel_g[n_sel] = bg
+            n_sel += 1
+        else:
+            new_k[n_new] = k
+            n_new += 1
+    for t in range(n_new):
+        k = new_k[t]
+        i = idx[k]
+        slot = -1
+        for g in range(Ng):
+            if not g_alive[i, g]:
+                slot = g
+                break
+        if slot < 0:
+            overflow[i] += 1
+            continue
+        g_alive[i, slot] = True
+        g_sum[i, slot, :] = 0
+        g_cnt[i, slot] = 0
+        g_obs[i, slot, :, :] = -1
+        g_front[i, slot, :] = False
+        sel_k[n_sel] = k
+        sel_g[n_sel] = slot
+        n_sel += 1
+    return n_sel
+
+
+@numba.njit(cache=True, nogil=True)
+def slot_observe(c, n_sel, sel_k, sel_g, u, idx, node, cand_pos, cand_real, cand_view, g_sum, g_cnt, g_obs,
+                 g_front, g_real):
+    """One more observation of ghosts ``sel_g`` by candidate slot ``c`` of rows ``sel_k``: running sum and count,
+    the (node, view) list (first ``M`` kept), the front flag, and the reservoir-sampled real position (draw
+    ``u`` [n_sel] f32 in the same order)."""
+    M = g_obs.shape[2]
+    for t in range(n_sel):
+        k, g = sel_k[t], sel_g[t]
+        i = idx[k]
+        cnt = g_cnt[i, g]
+        for a in range(3):
+            g_sum[i, g, a] += cand_pos[k, c, a]
+        g_cnt[i, g] = cnt + np.float32(1.0)
+        if cnt < M:
+            m = np.int64(cnt)
+            g_obs[i, g, m, 0] = node[k]
+            g_obs[i, g, m, 1] = cand_view[k, c]
+        g_front[i, g, node[k]] = True
+        if u[t] * (cnt + np.float32(1.0)) < np.float32(1.0):
+            for a in range(3):
+                g_real[i, g, a] = cand_real[k, c, a]
