@@ -28,11 +28,10 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Literal
 
-import numpy as np
 import torch
 from torch import Tensor
 
-from etp_rl._fastdtw import fastdtw_cost
+from etp_rl._fastdtw import fastdtw_cost_batch
 
 __all__ = [
     "REWARD_SUCCESS_DISTANCE",
@@ -327,11 +326,9 @@ def _exact_dtw_block(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor) -> Tensor:
 
 
 def _fast_dtw(q: Tensor, lq: Tensor, r: Tensor, lr: Tensor, radius: int) -> Tensor:
+    """FastDTW cost [B] (float64) of the padded batch: one numba call, equal to the fastdtw package per pair."""
     qn, rn = q.detach().double().cpu().numpy(), r.detach().double().cpu().numpy()
-    lqn, lrn = lq.tolist(), lr.tolist()
-    out = np.empty(len(lqn))
-    for b, (a, c) in enumerate(zip(lqn, lrn)):  # per pair; fastdtw_cost == the fastdtw package's cost, ~15x faster
-        out[b] = fastdtw_cost(qn[b, :a], rn[b, :c], radius)
+    out = fastdtw_cost_batch(qn, lq.detach().cpu().numpy(), rn, lr.detach().cpu().numpy(), radius)
     return torch.from_numpy(out).to(q.device)
 
 
