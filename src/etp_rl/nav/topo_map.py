@@ -33,25 +33,20 @@ MAX_STEP = 10.0  # hop scale of pos_fts
 INF = float("inf")
 
 
-def floyd_warshall(w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """All-pairs shortest paths of a batch of small graphs.
+def floyd_warshall(w: torch.Tensor, n_used: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """All-pairs shortest paths of a batch of small graphs (numba kernel, one call).
 
     Args:
-        w: [B,N,N] edge weights, inf = no edge, 0 on the diagonal.
+        w: [B,N,N] float32 edge weights, inf = no edge, 0 on the diagonal.
+        n_used: [B] number of leading nodes that can have edges (default N); the rest are skipped.
 
     Returns:
         (dist [B,N,N], hops [B,N,N] number of edges on the chosen shortest path; inf where unreachable).
     """
-    d = w.clone()
-    n = d.shape[-1]
-    hops = torch.where(torch.isfinite(d), (d > 0).float(), torch.full_like(d, INF))
-    eye = torch.eye(n, dtype=torch.bool, device=w.device)
-    hops = hops.masked_fill(eye, 0.0)
-    for k in range(n):  # pivots, batched over B
-        alt = d[:, :, k, None] + d[:, None, k, :]
-        better = alt < d - 1e-9
-        d = torch.where(better, alt, d)
-        hops = torch.where(better, hops[:, :, k, None] + hops[:, None, k, :], hops)
+    B, N = w.shape[0], w.shape[-1]
+    n_used = torch.full((B,), N) if n_used is None else n_used
+    d, hops = torch.empty(B, N, N), torch.empty(B, N, N)
+    K_.floyd_warshall_into(_np(w, np.float32), _np(n_used, np.int64), d.numpy(), hops.numpy())
     return d, hops
 
 
@@ -190,37 +185,14 @@ class TopoMap:
             the best front, ``gg`` [K,Ng,Ng] ghost→ghost.
         """
         r = slice(None) if rows is None else rows
-        adj, alive = self.adj[r], self.g_alive[r]
-        K, Nv, Ng = adj.shape[0], self.Nv, self.Ng
-        # Work on the occupied corner only: n visited slots (the most any of these maps has) and G ghost slots (up
-        # to the last alive one). Slots past them have no edge and no front, so every min over them is inf and
-        # the full-size results are exactly the padding written below (sp/hops inf off the diagonal, vg/gg inf,
-        # vg_front 0); tests/nav/test_topo_map.py checks this against the uncropped computation.
-        n = max(int(self.vis_n[r].max()) if K else 1, 1)
-        ar_g = torch.arange(1, Ng + 1)
-        G = max(int((alive * ar_g).amax()) if K else 1, 1)
-        sp_n, hops_n = floyd_warshall(adj[:, :n, :n])
-        eye_v = self._eye
-        sp = torch.where(eye_v, 0.0, INF).expand(K, Nv, Nv).clone()
-        hops = sp.clone()
-        sp[:, :n, :n] = sp_n
-        hops[:, :n, :n] = hops_n
-        gpos = self.ghost_pos_of(r)
-        fd = torch.cdist(gpos, self.vis_pos[r])  # [K,Ng,Nv] (full size: cdist's algorithm depends on the size)
+        alive, n_used = self.g_alive[r], self.vis_n[r]
+        sp, hops = floyd_warshall(self.adj[r], n_used)
+        fd = torch.cdist(self.ghost_pos_of(r), self.vis_pos[r])  # [K,Ng,Nv] (cdist's own algorithm for this size)
         fd = torch.where(self.g_front[r] & alive[..., None], fd, INF)
-        fd_n = fd[:, :G, :n]
-        # node -> ghost through its best front: min_f sp[v,f] + |f - g|
-        tot = sp_n[:, :, :, None] + fd_n.transpose(1, 2)[:, None, :, :]  # [K,n(v),n(f),G]
-        vg_n, vgf_n = tot.min(2)
-        vg = torch.full((K, Nv, Ng), INF)
-        vg_front = torch.zeros(K, Nv, Ng, dtype=torch.long)
-        vg[:, :n, :G] = vg_n
-        vg_front[:, :n, :G] = vgf_n
-        # ghost -> ghost: min_f1 |g1 - f1| + d(f1, g2)
-        gg = torch.full((K, Ng, Ng), INF)
-        gg[:, :G, :G] = (fd_n[:, :, :, None] + vg_n[:, None, :, :]).amin(2)  # [K,G,G]
-        eye = torch.eye(self.Ng, dtype=torch.bool)
-        gg = gg.masked_fill(eye & alive[:, :, None], 0.0)
+        K, Nv, Ng = sp.shape[0], self.Nv, self.Ng
+        vg, vg_front, gg = torch.empty(K, Nv, Ng), torch.empty(K, Nv, Ng, dtype=torch.long), torch.empty(K, Ng, Ng)
+        K_.ghost_distances_into(sp.numpy(), fd.numpy(), alive.numpy(), n_used.numpy(), vg.numpy(), vg_front.numpy(),
+                                gg.numpy())
         return {"sp": sp, "hops": hops, "front_d": fd, "vg": vg, "vg_front": vg_front, "gg": gg}
 
     # -------------------------------------------------------------------------------------------- features
@@ -250,26 +222,18 @@ class TopoMap:
         h = torch.where(dxz > 1e-6, torch.remainder(2 * math.pi - rel_ccw, 2 * math.pi), 0.0)  # clockwise
         # deviation: true elevation from the y (up) axis; the reference's arcsin(dz/|d|) is a frame quirk (spec §3)
         e = torch.where(dn > 1e-6, torch.asin((delta[..., 1] / dn.clamp_min(1e-6)).clamp(-1, 1)), 0.0)
-        sp_c = d["sp"][bi, cur]  # [B,Nv]
-        hop_c = d["hops"][bi, cur]
-        g_graph = d["vg"][bi, cur]  # [B,Ng]
-        f_best = d["vg_front"][bi, cur]  # [B,Ng]
-        g_hops = torch.gather(hop_c, 1, f_best) + 2  # (nodes on the path to the front) + 1
-        d_graph = torch.cat([sp_c, g_graph], 1)
-        n_steps = torch.cat([hop_c + 1, g_hops], 1)
+        # pair distances [N,N] (visited-visited sp, visited-ghost vg, ghost-ghost gg; STOP row/col and padding 0)
+        # and the current node's graph distance / path length to every node, in one kernel call
+        N = 1 + Nv + Ng
+        pair, d_graph, n_steps = torch.empty(B, N, N), torch.empty(B, Nv + Ng), torch.empty(B, Nv + Ng)
+        K_.pair_features_into(d["sp"].numpy(), d["hops"].numpy(), d["vg"].numpy(), d["vg_front"].numpy(),
+                              d["gg"].numpy(), _np(cur, np.int64), _np(vis_n, np.int64), _np(g_real, np.bool_),
+                              np.float32(MAX_DIST), pair.numpy(), d_graph.numpy(), n_steps.numpy())
         real = torch.cat([vis_real, g_real], 1)
         fin = lambda x, v: torch.where(torch.isfinite(x), x, v)  # noqa: E731
         fts = torch.stack([h.sin(), h.cos(), e.sin(), e.cos(), dn / MAX_DIST, fin(d_graph, MAX_DIST) / MAX_DIST,
                            fin(n_steps, MAX_STEP) / MAX_STEP], -1) * real[..., None]
         pos_fts = torch.cat([torch.zeros(B, 1, 7), fts], 1)
-        # pair distances [N,N]: visited-visited sp, visited-ghost vg, ghost-ghost gg; STOP row/col and padding 0
-        top = torch.cat([d["sp"], d["vg"]], 2)
-        bot = torch.cat([d["vg"].transpose(1, 2), d["gg"]], 2)
-        pd = torch.cat([top, bot], 1)
-        pd = fin(pd, MAX_DIST).clamp_max(MAX_DIST) / MAX_DIST
-        pd = pd * real[:, :, None] * real[:, None, :]
-        pair = torch.zeros(B, 1 + Nv + Ng, 1 + Nv + Ng)
-        pair[:, 1:, 1:] = pd
         step_ids = torch.cat([torch.zeros(B, 1, dtype=torch.long), self.vis_step[r] * vis_real,
                               torch.zeros(B, Ng, dtype=torch.long)], 1)
         node_mask = torch.cat([torch.ones(B, 1, dtype=torch.bool), real], 1)

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["mark_and_link", "slot_decide", "slot_observe"]
+__all__ = ["mark_and_link", "slot_decide", "slot_observe", "floyd_warshall_into", "ghost_distances_into",
+           "pair_features_into"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -143,3 +144,122 @@ def slot_observe(c, n_sel, sel_k, sel_g, u, idx, node, cand_pos, cand_real, cand
         if u[t] * (cnt + np.float32(1.0)) < np.float32(1.0):
             for a in range(3):
                 g_real[i, g, a] = cand_real[k, c, a]
+
+
+# ------------------------------------------------------------------------------------------------ graph distances
+@numba.njit(cache=True, nogil=True)
+def floyd_warshall_into(w, n_used, d, hops):
+    """All-pairs shortest paths of K graphs ``w`` [K,N,N] (inf: no edge, 0 diagonal) into ``d`` / ``hops``.
+
+    Only the first ``n_used[k]`` nodes of graph k have edges (the rest stay inf off the diagonal). Same float32
+    sums and the same ``alt < d - 1e-9`` rule as the batched torch pivots (a pivot's row and column do not change
+    during its own pass, so updating in place gives the vectorised result).
+    """
+    K, N = w.shape[0], w.shape[1]
+    eps = np.float32(1e-9)
+    for k in range(K):
+        for i in range(N):
+            for j in range(N):
+                x = w[k, i, j]
+                d[k, i, j] = x
+                hops[k, i, j] = np.float32(0.0) if i == j else (
+                    np.float32(1.0 if x > 0 else 0.0) if np.isfinite(x) else np.float32(np.inf))
+        n = n_used[k]
+        for p in range(n):
+            for i in range(n):
+                dip = d[k, i, p]
+                if not np.isfinite(dip):
+                    continue
+                for j in range(n):
+                    alt = dip + d[k, p, j]
+                    if alt < d[k, i, j] - eps:
+                        d[k, i, j] = alt
+                        hops[k, i, j] = hops[k, i, p] + hops[k, p, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def ghost_distances_into(sp, fd, alive, n_used, vg, vg_front, gg):
+    """Node→ghost through the best front, ``vg[v,g] = min_f sp[v,f] + fd[g,f]`` (``vg_front`` its first argmin),
+    and ghost→ghost ``gg[g1,g2] = min_f fd[g1,f] + vg[f,g2]`` (0 on an alive ghost's diagonal) for K maps.
+
+    ``sp`` [K,Nv,Nv], ``fd`` [K,Ng,Nv] (inf where f is not a front of g, and for dead ghosts), ``alive`` [K,Ng];
+    outputs full size. Only the fronts (finite ``fd``) of alive ghosts enter the mins: every other term is inf.
+    """
+    K, Nv, Ng = fd.shape[0], fd.shape[2], fd.shape[1]
+    inf = np.float32(np.inf)
+    fronts = np.empty((Ng, Nv), np.int64)  # per ghost: its fronts (finite fd), ascending
+    n_fronts = np.zeros(Ng, np.int64)
+    for k in range(K):
+        n = n_used[k]
+        vg[k] = inf
+        vg_front[k] = 0
+        gg[k] = inf
+        for g in range(Ng):
+            n_fronts[g] = 0
+            if alive[k, g]:
+                for f in range(n):
+                    if np.isfinite(fd[k, g, f]):
+                        fronts[g, n_fronts[g]] = f
+                        n_fronts[g] += 1
+        for g in range(Ng):
+            for v in range(n):
+                if not alive[k, g]:
+                    break
+                best, bf = inf, 0
+                for t in range(n_fronts[g]):
+                    f = fronts[g, t]
+                    x = sp[k, v, f] + fd[k, g, f]
+                    if x < best:
+                        best, bf = x, f
+                vg[k, v, g] = best
+                vg_front[k, v, g] = bf
+        for g1 in range(Ng):
+            if not alive[k, g1]:
+                continue
+            for g2 in range(Ng):
+                if not alive[k, g2]:
+                    continue
+                best = inf
+                for t in range(n_fronts[g1]):
+                    f = fronts[g1, t]
+                    x = fd[k, g1, f] + vg[k, f, g2]
+                    if x < best:
+                        best = x
+                gg[k, g1, g2] = best
+            gg[k, g1, g1] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def pair_features_into(sp, hops, vg, vg_front, gg, cur, vis_n, alive, max_dist, pair, d_graph, n_steps):
+    """Planner pair distances and the current node's graph distances / hop counts for K maps.
+
+    ``pair`` [K,N,N] (N = 1 + Nv + Ng; STOP row/col and padding 0) = ``min(d, max_dist) / max_dist`` with
+    unreachable pairs at ``max_dist``; ``d_graph`` / ``n_steps`` [K,Nv+Ng] from node ``cur[k]``: distances and
+    nodes on the path (visited: hops + 1; ghost: hops to its best front + 2), inf where unreachable.
+    """
+    K, Nv, Ng = vg.shape[0], vg.shape[1], vg.shape[2]
+    for k in range(K):
+        pair[k] = 0.0
+        nv = vis_n[k]
+        for a in range(Nv + Ng):
+            ra = a < nv if a < Nv else alive[k, a - Nv]
+            if not ra:
+                continue
+            for b in range(Nv + Ng):
+                rb = b < nv if b < Nv else alive[k, b - Nv]
+                if not rb:
+                    continue
+                if a < Nv:
+                    x = sp[k, a, b] if b < Nv else vg[k, a, b - Nv]
+                else:
+                    x = vg[k, b, a - Nv] if b < Nv else gg[k, a - Nv, b - Nv]
+                if not np.isfinite(x):
+                    x = max_dist
+                pair[k, 1 + a, 1 + b] = min(x, max_dist) / max_dist
+        c = cur[k]
+        for v in range(Nv):
+            d_graph[k, v] = sp[k, c, v]
+            n_steps[k, v] = hops[k, c, v] + np.float32(1.0)
+        for g in range(Ng):
+            d_graph[k, Nv + g] = vg[k, c, g]
+            n_steps[k, Nv + g] = hops[k, c, vg_front[k, c, g]] + np.float32(2.0)
