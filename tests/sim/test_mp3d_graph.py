@@ -85,6 +85,23 @@ def test_batched_geodesic_across_buildings(sim):
     assert len(p) == len(g0.path(0, 4))
 
 
+def test_partial_reset_places_only_the_given_agents(sim):
+    scans = [VAL[0], VAL[1], VAL[2], VAL[0]]
+    sim.reset_nodes(scans, torch.tensor([0, 3, 5, 7]), torch.full((4,), 0.5))
+    before = sim.positions.clone()
+    target = torch.as_tensor(load_scan_graph(VAL[2]).floor_pos[4], dtype=torch.float32)
+    sim.reset_agents(torch.tensor([1]), [VAL[2]], target[None] + torch.tensor([0.05, 0.0, 0.0]), torch.tensor([7.0]))
+    assert sim.viewpoint_ids()[1] == load_scan_graph(VAL[2]).ids[4]  # snapped to the nearest viewpoint
+    assert torch.equal(sim.positions[1], target)
+    assert abs(float(sim.yaws[1]) - (7.0 - 2 * math.pi)) < 1e-6
+    keep = torch.tensor([0, 2, 3])
+    assert torch.equal(sim.positions[keep], before[keep]) and torch.allclose(sim.yaws[keep], torch.full((3,), 0.5))
+    with pytest.raises(IndexError, match="agent ids"):
+        sim.reset_agents(torch.tensor([4]), [VAL[0]], target[None], torch.zeros(1))
+    with pytest.raises(ValueError, match="from the nearest viewpoint"):
+        sim.reset_agents(torch.tensor([0]), [VAL[2]], target[None] + torch.tensor([0.0, 0.0, 50.0]), torch.zeros(1))
+
+
 def test_turns_and_forward_keep_heading(sim):
     g = load_scan_graph(VAL[0])
     a = 0
@@ -158,8 +175,44 @@ def test_snapping_and_bad_input(sim):
         sim.panorama(torch.arange(4))
 
 
-def test_geodesic_miss_cache_equals_direct_search(sim):
-    """Off-viewpoint points (cached nearest-node search) give what the uncached search gives, repeats included."""
+def _torch_nearest(pk, scan: torch.Tensor, pts: torch.Tensor, floor_tol_m: float):
+    """``PackedGraphs.nearest_nodes`` as first written in torch (one dense search per building), ``pts`` [P,3]."""
+    node, err, dyo = torch.empty(len(pts), dtype=torch.long), torch.empty(len(pts)), torch.empty(len(pts))
+    for s in scan.unique().tolist():
+        sel = (scan == s).nonzero().squeeze(1)
+        p = pts[sel]
+        off, n = int(pk.node_off[s]), int(pk.n_nodes[s])
+        pos = pk.floor[off : off + n]
+        dxz = torch.cdist(p[:, [0, 2]], pos[:, [0, 2]], compute_mode="donot_use_mm_for_euclid_dist")
+        dy = p[:, 1:2] - pos[None, :, 1]
+        cost = torch.where(dy.abs() > floor_tol_m, 1e6 + dxz + dy.abs(), dxz)
+        best = cost.argmin(1)
+        r = torch.arange(len(sel))
+        node[sel], err[sel], dyo[sel] = best, dxz[r, best], dy[r, best]
+    return node, err, dyo
+
+
+def test_nearest_kernel_equals_torch_search(sim):
+    """Node, horizontal error and vertical offset bit-equal to the dense torch search: points near viewpoints, far
+    off them, on no floor (off by metres vertically), repeated, and in the same 1 cm cell."""
+    pk = sim.packed
+    g = torch.Generator().manual_seed(1)
+    P = 3000
+    scan = torch.randint(0, len(VAL), (P,), generator=g)
+    base = pk.floor[pk.node_off[scan] + (torch.rand(P, generator=g) * pk.n_nodes[scan]).long()]
+    pts = base + torch.randn(P, 3, generator=g) * torch.tensor([1.5, 0.6, 1.5])
+    pts[::7, 1] += 4.0  # between floors: the off-floor fallback cost
+    pts[1::50] = pts[::50]  # repeats (the kernel reuses the previous answer)
+    pts[2::50] = pts[::50] + 1e-4
+    for tol in (1.0, 0.3):
+        got = pk.nearest_nodes(scan, pts[:, None], tol)
+        want = _torch_nearest(pk, scan, pts, tol)
+        for a, b in zip(got, want):
+            assert torch.equal(a[:, 0], b)
+
+
+def test_geodesic_off_viewpoints_equals_direct_search(sim):
+    """Off-viewpoint points (nearest-node search) give the direct computation's distances, repeats included."""
     sim.reset_nodes(VAL + VAL[:1], torch.tensor([0, 3, 5, 1]), torch.zeros(4))
     g = torch.Generator().manual_seed(0)
     idx = torch.arange(4)
@@ -170,7 +223,7 @@ def test_geodesic_miss_cache_equals_direct_search(sim):
     pts[:, 4] = pts[:, 2]  # exact repeat
     pts[:, 5] = pts[:, 2] + 1e-4  # same 1 cm cell, different point
     goal = pts[:, 0] + 0.3
-    for _ in range(2):  # second round: everything from the cache
+    for _ in range(2):  # the second round repeats the same queries
         got = sim.geodesic_distance(idx, pts, goal)
         scan = sim.scan_idx
         pn = pk.nearest_nodes(scan, pts, sim.floor_tol_m)[0]

@@ -26,7 +26,7 @@ import torch
 
 from etp_rl.data.mp3d_connectivity import ScanGraph, list_scans
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
-from etp_rl.sim.mp3d.packed import PackedGraphs, _position_keys
+from etp_rl.sim.mp3d.packed import PackedGraphs
 
 __all__ = ["MP3DGraphSim", "heading_to_yaw", "yaw_to_target"]
 
@@ -89,7 +89,6 @@ class MP3DGraphSim(Simulator):
         self._node = torch.zeros(B, dtype=torch.long)
         self._yaw = torch.zeros(B, dtype=torch.float32)
         self._placed = False
-        self._miss_cache: dict[tuple[int | float, ...], int] = {}  # (scan, x, y, z) -> nearest node
 
     # ---------------------------------------------------------------- state
     @property
@@ -145,6 +144,26 @@ class MP3DGraphSim(Simulator):
         scan = self.packed.scan_ids(scene_ids)
         nodes = self._snap_checked(scan, torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3), scene_ids)
         self.reset_nodes(scene_ids, nodes, yaws)
+
+    def reset_agents(self, idx: torch.Tensor, scene_ids: list[str], positions: torch.Tensor,
+                     yaws: torch.Tensor) -> None:
+        """Partial reset: place agents ``idx`` [K] in ``scene_ids`` [K] at the viewpoints nearest ``positions``
+        [K,3] (snapped and checked as in ``reset``), yaws [K]; the other agents keep their building and pose."""
+        self._require_placed()
+        idx = torch.as_tensor(idx, dtype=torch.long).reshape(-1)
+        if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= self.batch_size):
+            raise IndexError(f"agent ids must be in [0, {self.batch_size}), got {idx.tolist()}")
+        scene_ids = list(scene_ids)
+        positions = torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3)
+        yaws = torch.as_tensor(yaws, dtype=torch.float32).reshape(-1)
+        if not (len(scene_ids) == positions.shape[0] == yaws.shape[0] == idx.shape[0]):
+            raise ValueError(f"reset_agents: {idx.shape[0]} agents need as many scene ids, positions and yaws; got "
+                             f"{len(scene_ids)}, {positions.shape[0]}, {yaws.shape[0]}")
+        scan = self.packed.scan_ids(scene_ids)
+        nodes = self._snap_checked(scan, positions, scene_ids)
+        self._scan[idx] = scan
+        self._node[idx] = nodes
+        self._yaw[idx] = torch.remainder(yaws, TWO_PI)
 
     def move_to(self, idx: torch.Tensor, nodes: torch.Tensor, yaws: torch.Tensor | None = None) -> None:
         """Teleport agents ``idx`` [K] to local viewpoints ``nodes`` [K] of their building; yaw kept if None."""
@@ -230,39 +249,13 @@ class MP3DGraphSim(Simulator):
 
     def _nodes_of(self, scan: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """[K,P] viewpoints of ``points`` [K,P,3]: exact lookup first (the common case: positions handed out by
-        this sim), nearest-on-floor search only for the points that are not viewpoints."""
+        this sim), nearest-on-floor search (one kernel call) only for the points that are not viewpoints."""
         pk = self.packed
         node = pk.exact_nodes(scan, points)
         miss = node < 0
         if bool(miss.any()):
             sc = scan[:, None].expand(miss.shape)[miss]
-            # the misses repeat (an episode's goal every step, the 0-filled slots of dead ghosts): search each
-            # distinct (scan, point) once and remember it (the graphs never change, nearest_nodes is per point).
-            # Distinct points are found by their 1 cm key; a point that shares a key without being bit-equal to the
-            # key's first point is searched on its own.
-            pts = points[miss].float()
-            keys = _position_keys(sc, pts)
-            uk, inv = torch.unique(keys, return_inverse=True)
-            first = torch.full((uk.numel(),), pts.shape[0], dtype=torch.long).scatter_reduce(
-                0, inv, torch.arange(pts.shape[0]), "amin")
-            rep_sc, rep = sc[first], pts[first]
-            cache = self._miss_cache
-            ckeys = [(s_, *p_) for s_, p_ in zip(rep_sc.tolist(), rep.tolist())]
-            found = [cache.get(k) for k in ckeys]
-            todo = [i for i, f in enumerate(found) if f is None]
-            if todo:
-                t = torch.as_tensor(todo)
-                new = pk.nearest_nodes(rep_sc[t], rep[t, None], self.floor_tol_m)[0][:, 0].tolist()
-                if len(cache) > 200_000:
-                    cache.clear()
-                for i, n in zip(todo, new):
-                    found[i] = n
-                    cache[ckeys[i]] = n
-            out = torch.as_tensor(found, dtype=torch.long)[inv]
-            odd = (pts != rep[inv]).any(1)
-            if bool(odd.any()):
-                out[odd] = pk.nearest_nodes(sc[odd], pts[odd][:, None], self.floor_tol_m)[0][:, 0]
-            node[miss] = out
+            node[miss] = pk.nearest_nodes(sc, points[miss][:, None], self.floor_tol_m)[0][:, 0]
         return node
 
     def shortest_path(self, idx: int, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from etp_rl.data.mp3d_connectivity import ScanGraph, load_scan_graph
+from etp_rl.sim.mp3d.nearest import nearest_nodes_into
 
 __all__ = ["PackedGraphs", "scan_from_scene_id"]
 
@@ -171,21 +172,12 @@ class PackedGraphs:
         and vertical offset point.y - node.y [K,P] (m).
         """
         shape = points.shape[:-1]
-        pts = points.reshape(-1, 3).float()
+        pts = np.ascontiguousarray(points.reshape(-1, 3).detach().numpy(), dtype=np.float32)
         sc = (scan[:, None].expand(shape) if scan.dim() == 1 and len(shape) == 2 else scan.expand(shape)).reshape(-1)
         node = torch.empty(pts.shape[0], dtype=torch.long)
         err = torch.empty(pts.shape[0])
         dyo = torch.empty(pts.shape[0])
-        # one small dense search per building present (a loop over <= B scans, not over points or nodes)
-        for s in sc.unique().tolist():
-            sel = (sc == s).nonzero().squeeze(1)
-            p = pts[sel]
-            off, n = int(self.node_off[s]), int(self.n_nodes[s])
-            pos = self.floor[off : off + n]
-            dxz = torch.cdist(p[:, [0, 2]], pos[:, [0, 2]], compute_mode="donot_use_mm_for_euclid_dist")  # [m,n]
-            dy = p[:, 1:2] - pos[None, :, 1]
-            cost = torch.where(dy.abs() > floor_tol_m, 1e6 + dxz + dy.abs(), dxz)
-            best = cost.argmin(1)
-            r = torch.arange(len(sel))
-            node[sel], err[sel], dyo[sel] = best, dxz[r, best], dy[r, best]
+        nearest_nodes_into(pts, np.ascontiguousarray(sc.numpy(), dtype=np.int64), self.floor.numpy(),
+                           self.node_off.numpy(), self.n_nodes.numpy(), np.float32(floor_tol_m), node.numpy(),
+                           err.numpy(), dyo.numpy())
         return node.view(shape), err.view(shape), dyo.view(shape)
