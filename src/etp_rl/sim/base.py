@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["Simulator", "SimSettings", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "NUM_VIEWS"]
+__all__ = ["Simulator", "SimSettings", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "NUM_VIEWS",
+           "partial_reset_args"]
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 NUM_VIEWS = 12  # panorama views at headings 0, 30, ..., 330 deg counter-clockwise; view 0 = agent heading
@@ -77,3 +78,19 @@ class Simulator(abc.ABC):
     @abc.abstractmethod
     def yaws(self) -> torch.Tensor:
         """Current yaws [B]."""
+
+
+def partial_reset_args(batch_size: int, idx, scene_ids, positions, yaws
+                       ) -> tuple[torch.Tensor, list[str], torch.Tensor, torch.Tensor]:
+    """Checked ``reset_agents`` arguments: agent ids [K] (long, each in [0, B)), K scene ids, positions [K,3] and
+    yaws [K] (float32); ``IndexError`` / ``ValueError`` naming what is wrong."""
+    idx = torch.as_tensor(idx).reshape(-1).long()
+    if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= batch_size):
+        raise IndexError(f"agent ids must be in [0, {batch_size}), got {idx.tolist()}")
+    scene_ids = list(scene_ids)
+    positions = torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3)
+    yaws = torch.as_tensor(yaws, dtype=torch.float32).reshape(-1)
+    if not (len(scene_ids) == positions.shape[0] == yaws.shape[0] == idx.shape[0]):
+        raise ValueError(f"reset_agents: {idx.shape[0]} agents need as many scene ids, positions and yaws; got "
+                         f"{len(scene_ids)}, {positions.shape[0]}, {yaws.shape[0]}")
+    return idx, scene_ids, positions, yaws

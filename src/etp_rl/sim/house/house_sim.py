@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from etp_rl.sim.base import MOVE_FORWARD, NUM_VIEWS, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
+from etp_rl.sim.base import (MOVE_FORWARD, NUM_VIEWS, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator,
+                            partial_reset_args)
 from etp_rl.sim.house.geodesic import GeodesicGrid, batched_distance
 from etp_rl.sim.house.layout import House
 from etp_rl.sim.house.motion import step_motion, turned_yaw
@@ -133,15 +134,7 @@ class HouseSim(Simulator):
         """
         if self._scene_ids is None:
             raise RuntimeError("HouseSim.reset(scene_ids, positions, yaws) must place all agents first")
-        idx = torch.as_tensor(idx).reshape(-1).long()
-        if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= self.batch_size):
-            raise IndexError(f"agent ids must be in [0, {self.batch_size}), got {idx.tolist()}")
-        scene_ids = list(scene_ids)
-        positions = torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3)
-        yaws = torch.as_tensor(yaws, dtype=torch.float32).reshape(-1)
-        if not (len(scene_ids) == positions.shape[0] == yaws.shape[0] == idx.shape[0]):
-            raise ValueError(f"reset_agents: {idx.shape[0]} agents need as many scene ids, positions and yaws; got "
-                             f"{len(scene_ids)}, {positions.shape[0]}, {yaws.shape[0]}")
+        idx, scene_ids, positions, yaws = partial_reset_args(self.batch_size, idx, scene_ids, positions, yaws)
         for b, sid, p in zip(idx.tolist(), scene_ids, positions):
             self._check_free(sid, p, f"reset: agent {b}")
         new = list(self._scene_ids)

@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from etp_rl.data.mp3d_connectivity import ScanGraph, list_scans
-from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator
+from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, SimSettings, Simulator, partial_reset_args
 from etp_rl.sim.mp3d.packed import PackedGraphs
 
 __all__ = ["MP3DGraphSim", "heading_to_yaw", "yaw_to_target"]
@@ -150,15 +150,7 @@ class MP3DGraphSim(Simulator):
         """Partial reset: place agents ``idx`` [K] in ``scene_ids`` [K] at the viewpoints nearest ``positions``
         [K,3] (snapped and checked as in ``reset``), yaws [K]; the other agents keep their building and pose."""
         self._require_placed()
-        idx = torch.as_tensor(idx, dtype=torch.long).reshape(-1)
-        if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= self.batch_size):
-            raise IndexError(f"agent ids must be in [0, {self.batch_size}), got {idx.tolist()}")
-        scene_ids = list(scene_ids)
-        positions = torch.as_tensor(positions, dtype=torch.float32).reshape(-1, 3)
-        yaws = torch.as_tensor(yaws, dtype=torch.float32).reshape(-1)
-        if not (len(scene_ids) == positions.shape[0] == yaws.shape[0] == idx.shape[0]):
-            raise ValueError(f"reset_agents: {idx.shape[0]} agents need as many scene ids, positions and yaws; got "
-                             f"{len(scene_ids)}, {positions.shape[0]}, {yaws.shape[0]}")
+        idx, scene_ids, positions, yaws = partial_reset_args(self.batch_size, idx, scene_ids, positions, yaws)
         scan = self.packed.scan_ids(scene_ids)
         nodes = self._snap_checked(scan, positions, scene_ids)
         self._scan[idx] = scan
