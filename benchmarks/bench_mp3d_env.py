@@ -1,12 +1,15 @@
 """TopoNavEnv on the real MP3D graphs: speed, trivial baselines and data checks on R2R val_unseen.
 
     python benchmarks/bench_mp3d_env.py speed      [--batch 32] [--steps 100] [--threads 1]
+    python benchmarks/bench_mp3d_env.py workers    [--batch 32] [--frames 3200]
     python benchmarks/bench_mp3d_env.py baselines  [--split val_unseen] [--batch 32] [--limit N]
     python benchmarks/bench_mp3d_env.py data       [--split val_unseen]
 
 ``speed``: high-level steps/s of the whole env (expert actions, blind features, shuffle schedule) with the
 env's time breakdown, next to the graph backend alone (featuriser + oracle waypoints + edge moves + expert
-geodesics, the part ``MP3DGraphSim`` owns). ``baselines``: every episode of the split once (sequential) with the
+geodesics, the part ``MP3DGraphSim`` owns). ``workers``: the same env (expert actions) in a torchrl
+``Collector`` with 1 and with 2 worker processes (B envs each, episodes sharded), steps/s of both.
+``baselines``: every episode of the split once (sequential) with the
 expert, STOP at once, a uniformly random legal action, and "the most forward candidate" (largest cos of the
 relative heading among legal ghosts): ``forward`` until STOP is forced (step limit / no ghost), ``forward_k4``
 for 4 moves and then STOP. ``data``: R2R-CE -> viewpoint mapping statistics,
@@ -111,6 +114,49 @@ def bench_speed(a) -> None:
     }, indent=1))
 
 
+class ExpertPolicy(torch.nn.Module):
+    """The expert's action (module level: collector workers unpickle it; one parameter for the weight sync)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.unused = torch.nn.Linear(1, 1)
+
+    def forward(self, expert_action: torch.Tensor) -> torch.Tensor:
+        return expert_action
+
+
+def _worker_env(batch: int, worker_id: int, num_workers: int):
+    torch.set_num_threads(1)
+    es, _ = load_graph_split("val_unseen")
+    return make_r2r_graph_env("val_unseen", batch, episodes=es, schedule="shuffle", seed=0, worker_id=worker_id,
+                              num_workers=num_workers)
+
+
+def bench_workers(a) -> None:
+    from tensordict.nn import TensorDictModule
+    from torchrl.collectors import Collector
+    from torchrl.weight_update import SharedMemWeightSyncScheme
+
+    torch.set_num_threads(a.threads)
+    pol = TensorDictModule(ExpertPolicy(), in_keys=[EXPERT_ACTION], out_keys=["action"])
+    res = {}
+    for w in (1, 2):
+        kw = [{"batch": a.batch, "worker_id": i, "num_workers": w} for i in range(w)]
+        c = Collector([_worker_env] * w, pol, num_collectors=w, sync=True, frames_per_batch=a.frames * w,
+                      total_frames=3 * a.frames * w, create_env_kwargs=kw, auto_register_policy_transforms=False,
+                      weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
+        it = iter(c)
+        next(it)  # warm-up batch (numba kernels load, first episodes)
+        t0 = time.perf_counter()
+        next(it)
+        next(it)
+        res[w] = 2 * a.frames * w / (time.perf_counter() - t0)
+        c.shutdown()
+        print(f"{w} worker(s) x B={a.batch}: {res[w]:.0f} steps/s", flush=True)
+    print(json.dumps({"batch": a.batch, "frames_per_worker": a.frames, "steps_per_s": res,
+                      "ratio_2_vs_1": round(res[2] / res[1], 2), "load": _load()}, indent=1))
+
+
 def bench_baselines(a) -> None:
     torch.set_num_threads(a.threads)
     es, rep = load_graph_split(a.split, limit=a.limit)
@@ -166,15 +212,16 @@ def bench_data(a) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("what", choices=["speed", "baselines", "data"])
+    p.add_argument("what", choices=["speed", "workers", "baselines", "data"])
     p.add_argument("--split", default="val_unseen")
     p.add_argument("--batch", type=int, default=32)
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--limit", type=int, default=None)
+    p.add_argument("--frames", type=int, default=3200, help="workers: frames per worker per batch")
     p.add_argument("--policies", default="expert,stop,random,forward,forward_k4")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 is faster on a shared 2-core box)")
     a = p.parse_args()
-    {"speed": bench_speed, "baselines": bench_baselines, "data": bench_data}[a.what](a)
+    {"speed": bench_speed, "workers": bench_workers, "baselines": bench_baselines, "data": bench_data}[a.what](a)
 
 
 if __name__ == "__main__":
