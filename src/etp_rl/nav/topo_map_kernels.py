@@ -1,12 +1,13 @@
-"""Numba kernels of ``TopoMap.add_candidates``: the per-candidate merge rules over the map's own arrays.
+"""Numba kernels of ``TopoMap``: the per-candidate merge rules, Floyd–Warshall, node/ghost distances and the
+planner's pair distances, over the map's own arrays.
 
-Why: written in torch, one step's candidate handling is ~150 small tensor ops (a few µs each, whatever B is), and
-it was the largest share of ``TopoNavEnv``'s step on the MP3D graphs (up to 13 candidates per step). The kernels
+Why: written in torch, one step's map update was a few hundred small tensor ops (a few µs each, whatever B is),
+the largest share of ``TopoNavEnv``'s step on the MP3D graphs (up to 13 candidates per step). The kernels
 work in place on numpy views of the ``TopoMap`` tensors and give bit-identical maps: distances are float32
 fused multiply-add chains as torch's ``vector_norm`` computes them on CPU (:func:`_norm3`), every min keeps the
 first minimum, and the reservoir draws stay one ``torch.rand`` per candidate slot in the same order (merged rows
 first, then new ghosts), drawn by the caller between :func:`slot_decide` and :func:`slot_observe`.
-``tests/nav/test_topo_map_kernels.py`` compares against the torch version.
+``tests/nav/test_topo_map_fast.py`` compares every kernel with the torch version it replaced.
 """
 
 from __future__ import annotations
