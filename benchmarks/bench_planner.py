@@ -216,13 +216,15 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
             td = make_batch(cfg, B, seed=2 + B)
             tgt = td[EXPERT_ACTION]
 
+            outs = {}  # the last logits of each forward, compared after timing (no extra calls)
+
             def fwd_batched():
                 with torch.no_grad():
-                    p(td)
+                    outs["batched"] = p(td)
 
             def fwd_single():
                 with torch.no_grad():
-                    per_sample_logits(p, td)
+                    outs["single"] = per_sample_logits(p, td)
 
             def bwd_batched():
                 p.zero_grad(set_to_none=True)
@@ -243,6 +245,11 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
                     res[key + "_gps"] = B / v["min_ms"] * 1e3
                 res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
                 res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
+            # the timed batch itself (length buckets only start at B >= 16) against the per-sample loop
+            fin = torch.isfinite(outs["batched"])
+            assert torch.equal(fin, torch.isfinite(outs["single"]))
+            res["batch_max_abs_err"] = float((outs["batched"][fin] - outs["single"][fin]).abs().max())
+            assert res["batch_max_abs_err"] < 1e-5, f"{name} B={B}: logits differ by {res['batch_max_abs_err']}"
             print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
             rows.append(res)
     return rows

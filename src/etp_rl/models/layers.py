@@ -11,6 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from etp_rl.models.packing import Packing
+
 __all__ = [
     "BertAttentionBlock",
     "BertLayer",
@@ -48,42 +50,6 @@ def sdpa(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor |
     return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout_p)
 
 
-class Packing:
-    """Where the real rows of a padded ``[B,L,...]`` batch live: ``idx`` [T] = their flat positions in ``B*L``.
-
-    Packed tensors are ``[T,...]`` (real rows only, in row-major order). Linear layers, LN, FFN and dropout are
-    row-wise, so running them on the packed rows gives the real rows of the padded computation; only the SDPA
-    core needs the padded ``[B,heads,L,d]`` layout (``heads``). Built once per batch and stream.
-    """
-
-    def __init__(self, mask: torch.Tensor):
-        self.B, self.L = mask.shape
-        self.mask = mask
-        self.dense = bool(mask.all())  # no padding at all: pack/unpack are reshapes
-        self.idx = mask.reshape(-1).nonzero().squeeze(1)
-
-    def pack(self, x: torch.Tensor) -> torch.Tensor:
-        """[B,L,*] -> [T,*]."""
-        flat = x.reshape(self.B * self.L, *x.shape[2:])
-        return flat if self.dense else flat.index_select(0, self.idx)
-
-    def unpack(self, xp: torch.Tensor) -> torch.Tensor:
-        """[T,*] -> [B,L,*] with zeros on padding rows."""
-        if not self.dense:
-            xp = xp.new_zeros(self.B * self.L, *xp.shape[1:]).index_copy(0, self.idx, xp)
-        return xp.view(self.B, self.L, *xp.shape[1:])
-
-    def heads(self, xp: torch.Tensor, num_heads: int) -> torch.Tensor:
-        """Packed projections [T,H] -> padded per-head [B,heads,L,H/heads] (zeros on padding)."""
-        H = xp.shape[-1]
-        return self.unpack(xp).view(self.B, self.L, num_heads, H // num_heads).transpose(1, 2)
-
-    def from_heads(self, o: torch.Tensor) -> torch.Tensor:
-        """SDPA output [B,heads,L,d] -> packed [T, heads*d]."""
-        B, h, L, d = o.shape
-        return self.pack(o.transpose(1, 2).reshape(B, L, h * d))
-
-
 class MultiHeadAttention(nn.Module):
     """Multi-head attention (q/k/v projections + SDPA), without output projection.
 
@@ -116,11 +82,15 @@ class MultiHeadAttention(nn.Module):
                        mask: torch.Tensor | None) -> torch.Tensor:
         """``forward`` on packed rows: ``qp`` [Tq,H] (rows ``q_pk``), ``kvp`` [Tk,Hkv] (rows ``kv_pk``) -> [Tq,H].
 
-        Projections run on the real rows only; SDPA on the padded layout (padding keys must be masked).
+        Projections run on the real rows only; SDPA on the padded layout (padding keys must be masked), or, for a
+        self-attention (``q_pk is kv_pk``) whose packing has length buckets, once per bucket on its own padding.
         """
-        h = self.num_heads
-        q, k, v = q_pk.heads(self.query(qp), h), kv_pk.heads(self.key(kvp), h), kv_pk.heads(self.value(kvp), h)
-        return q_pk.from_heads(sdpa(q, k, v, mask, self.attn_dropout if self.training else 0.0))
+        h, p = self.num_heads, self.attn_dropout if self.training else 0.0
+        q, k, v = self.query(qp), self.key(kvp), self.value(kvp)
+        if q_pk is kv_pk and q_pk.buckets:  # self-attention, one SDPA per length bucket
+            return q_pk.merge([bk.from_heads(sdpa(bk.heads(q, h), bk.heads(k, h), bk.heads(v, h), bk.mask(mask), p))
+                               for bk in q_pk.buckets])
+        return q_pk.from_heads(sdpa(q_pk.heads(q, h), kv_pk.heads(k, h), kv_pk.heads(v, h), mask, p))
 
 
 class FeedForward(nn.Module):

@@ -233,7 +233,7 @@ class ETPPlanner(nn.Module):
         graph = self.dpft.embed(take(img), take(obs[STEP_IDS]), obs[TASK_ID], mask_c, take(obs[POS_FTS]).to(img.dtype))
         text_add = additive_key_mask(text_mask, graph.dtype)
         # packed streams: every projection / LN / FFN of DPFT, refinement and SAP runs on real rows only
-        t_pk, g_pk = Packing(text_mask), Packing(mask_c)
+        t_pk, g_pk = Packing(text_mask, width=text.shape[-1]), Packing(mask_c)
         tp, gp = self.dpft.forward_packed(t_pk.pack(text), t_pk, text_add, g_pk.pack(graph), g_pk, pair)
         refined = self.refine.forward_packed(gp, g_pk, tp, t_pk, text_add)
         logits_p = self.sap_head(torch.cat([gp, refined], -1)).float()  # [G] real nodes
