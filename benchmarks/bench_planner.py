@@ -415,10 +415,18 @@ def main() -> None:
     ap.add_argument("--padding-config", default="paper")
     ap.add_argument("--bf16-config", default="paper")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--keep-freed-memory", action="store_true",
+                    help="models.keep_freed_cpu_memory() first (glibc keeps large freed blocks: no page faults)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    if args.keep_freed_memory:
+        from etp_rl.models import keep_freed_cpu_memory
+
+        assert keep_freed_cpu_memory(), "mallopt refused"
     out = {"machine": {"cpu": platform.processor() or platform.machine(), "threads": args.threads,
-                       "load_avg_start": os.getloadavg(), "torch": torch.__version__}}
+                       "load_avg_start": os.getloadavg(), "torch": torch.__version__,
+                       "keep_freed_memory": args.keep_freed_memory,
+                       "malloc_env": {k: v for k, v in os.environ.items() if k.startswith("MALLOC_")}}}
     t0 = time.time()
     if "speed" in args.sections:
         out["speed"] = bench_speed(args.configs, args.batches, args.reps, args.reps_paper)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from etp_rl.models.config import PlannerConfig
+from etp_rl.models.cpu_memory import keep_freed_cpu_memory
 from etp_rl.models.planner import PARTS, TEXT_EMBEDS, ETPPlanner, make_planner
 from etp_rl.models.policy import (
     LOGITS_KEY,
@@ -30,6 +31,7 @@ __all__ = [
     "PlannerPolicy",
     "TextEncoder",
     "freeze",
+    "keep_freed_cpu_memory",
     "load_pretrained_text_encoder",
     "make_actor",
     "make_planner",

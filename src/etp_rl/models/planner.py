@@ -10,8 +10,9 @@ Flow for a batch of observations (any batch shape; flattened to [B] inside):
    tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros.
 3. nodes are compacted (real ones first, stable) and trimmed to the batch's largest real count; DPFT,
    refinement and the SAP head run *packed* (``layers.Packing``: projections, LN, FFN and SAP on real text
-   tokens and real nodes only, SDPA on the padded layout); logits are scattered back to the contract's N with
-   ``-inf`` outside ``action_mask``.
+   tokens and real nodes only, SDPA on the padded layout; text self-attention of streams >= 128 wide per
+   length bucket, ``packing.LengthBucket``); logits are scattered back to the contract's N with ``-inf``
+   outside ``action_mask``.
 4. precision: fp32; ``autocast_bf16`` (autocast, with or without grad); ``bf16_inference`` (grad-free calls on
    a cached bf16 weight copy, ``bf16_weights()``).
 """
