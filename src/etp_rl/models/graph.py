@@ -108,7 +108,7 @@ class DPFTEncoder(nn.Module):
         text rows that are computed; padding rows of both outputs are zeros."""
         if text_real is None:
             text_real = text_mask[:, 0, 0] == 0
-        t_pk, g_pk = Packing(text_real, width=text.shape[-1]), Packing(node_mask)
+        t_pk, g_pk = Packing(text_real), Packing(node_mask)
         tp, gp = self.forward_packed(t_pk.pack(text), t_pk, text_mask, g_pk.pack(graph), g_pk, pair_dist)
         return t_pk.unpack(tp), g_pk.unpack(gp)
 

@@ -82,15 +82,11 @@ class MultiHeadAttention(nn.Module):
                        mask: torch.Tensor | None) -> torch.Tensor:
         """``forward`` on packed rows: ``qp`` [Tq,H] (rows ``q_pk``), ``kvp`` [Tk,Hkv] (rows ``kv_pk``) -> [Tq,H].
 
-        Projections run on the real rows only; SDPA on the padded layout (padding keys must be masked), or, for a
-        self-attention (``q_pk is kv_pk``) whose packing has length buckets, once per bucket on its own padding.
+        Projections run on the real rows only; SDPA on the padded layout (padding keys must be masked).
         """
-        h, p = self.num_heads, self.attn_dropout if self.training else 0.0
-        q, k, v = self.query(qp), self.key(kvp), self.value(kvp)
-        if q_pk is kv_pk and q_pk.buckets:  # self-attention, one SDPA per length bucket
-            return q_pk.merge([bk.from_heads(sdpa(bk.heads(q, h), bk.heads(k, h), bk.heads(v, h), bk.mask(mask), p))
-                               for bk in q_pk.buckets])
-        return q_pk.from_heads(sdpa(q_pk.heads(q, h), kv_pk.heads(k, h), kv_pk.heads(v, h), mask, p))
+        h = self.num_heads
+        q, k, v = q_pk.heads(self.query(qp), h), kv_pk.heads(self.key(kvp), h), kv_pk.heads(self.value(kvp), h)
+        return q_pk.from_heads(sdpa(q, k, v, mask, self.attn_dropout if self.training else 0.0))
 
 
 class FeedForward(nn.Module):

@@ -10,9 +10,8 @@ Flow for a batch of observations (any batch shape; flattened to [B] inside):
    tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros.
 3. nodes are compacted (real ones first, stable) and trimmed to the batch's largest real count; DPFT,
    refinement and the SAP head run *packed* (``layers.Packing``: projections, LN, FFN and SAP on real text
-   tokens and real nodes only, SDPA on the padded layout; text self-attention of streams >= 128 wide per
-   length bucket, ``packing.LengthBucket``); logits are scattered back to the contract's N with ``-inf``
-   outside ``action_mask``.
+   tokens and real nodes only, SDPA on the padded layout); logits are scattered back to the contract's N with
+   ``-inf`` outside ``action_mask``.
 4. precision: fp32; ``autocast_bf16`` (autocast, with or without grad); ``bf16_inference`` (grad-free calls on
    a cached bf16 weight copy, ``bf16_weights()``).
 """
@@ -234,7 +233,7 @@ class ETPPlanner(nn.Module):
         graph = self.dpft.embed(take(img), take(obs[STEP_IDS]), obs[TASK_ID], mask_c, take(obs[POS_FTS]).to(img.dtype))
         text_add = additive_key_mask(text_mask, graph.dtype)
         # packed streams: every projection / LN / FFN of DPFT, refinement and SAP runs on real rows only
-        t_pk, g_pk = Packing(text_mask, width=text.shape[-1]), Packing(mask_c)
+        t_pk, g_pk = Packing(text_mask), Packing(mask_c)
         tp, gp = self.dpft.forward_packed(t_pk.pack(text), t_pk, text_add, g_pk.pack(graph), g_pk, pair)
         refined = self.refine.forward_packed(gp, g_pk, tp, t_pk, text_add)
         logits_p = self.sap_head(torch.cat([gp, refined], -1)).float()  # [G] real nodes

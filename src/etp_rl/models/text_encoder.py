@@ -89,7 +89,7 @@ class TextEncoder(nn.Module):
             for layer in self.layers:
                 x = layer(x, mask)
             return x
-        pk = Packing(am, width=x.shape[-1])  # real-token rows and length buckets, built once for all layers
+        pk = Packing(am)  # real-token rows, built once for all layers
         xp = pk.pack(x)
         for layer in self.layers:
             xp = layer.forward_packed(xp, pk, mask)
