@@ -14,7 +14,7 @@ exactly such a run per row, see :func:`_expand_window`), and the DP keeps two ro
 with the package's tie order (up, left, diagonal: the first minimum wins).
 
 Point distance: the package's ``np.linalg.norm(a - b, 2)`` is ``sqrt(dot(d, d))``, and OpenBLAS's ``ddot`` for
-short vectors is a loop of fused multiply-adds, so ``sqrt(fma(d2, d2, fma(d1, d1, d0 * d0)))`` (``_fma`` is
+short vectors is a loop of fused multiply-adds, so ``sqrt(fma(d2, d2, fma(d1, d1, d0 * d0)))`` (``fma64`` is
 ``llvm.fma``: one rounding) is what matches it; the plain ``d0*d0 + d1*d1 + d2*d2`` differs in the last bit in
 ~10% of pairs. ``tests/test_metrics_fastdtw.py`` checks the costs against the package with ``==``, so a BLAS
 that sums differently would show there. Pairs the interval bookkeeping cannot represent (never seen on random
@@ -27,24 +27,10 @@ import math
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
+
+from etp_rl._numba_fma import fma64
 
 __all__ = ["fastdtw_cost", "fastdtw_cost_batch"]
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """float64 ``a * b + c`` with one rounding (``llvm.fma``), as OpenBLAS's ``ddot`` accumulates."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        f64 = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [f64], ir.FunctionType(f64, [f64, f64, f64]))
-        return builder.call(fn, args)
-
-    return sig, codegen
 
 
 @numba.njit(cache=True, nogil=True)
@@ -54,7 +40,7 @@ def _point_dist(x, i, y, j):
     s = d * d
     for k in range(1, x.shape[1]):
         d = x[i, k] - y[j, k]
-        s = _fma(d, d, s)
+        s = fma64(d, d, s)
     return math.sqrt(s)
 
 

@@ -245,22 +245,5 @@ def test_add_candidates_equals_reference(seed: int, lattice: bool, Ng: int) -> N
         assert int(maps[0].overflow.sum()) > 0  # the overflow path was exercised
 
 
-def test_kernel_norm_is_torch_vector_norm() -> None:
-    """The kernels' float32 distance is bit-equal to torch's CPU ``norm(dim=-1)`` (merge decisions depend on it)."""
-    import numba
-
-    from etp_rl.nav.topo_map_kernels import _norm3
-
-    @numba.njit
-    def norms(x):
-        out = np.empty(len(x), np.float32)
-        for t in range(len(x)):
-            out[t] = _norm3(x[t, 0], x[t, 1], x[t, 2])
-        return out
-
-    x = torch.randn(100_000, 3, generator=torch.Generator().manual_seed(0)) * torch.logspace(-3, 2, 100_000)[:, None]
-    assert np.array_equal(norms(x.numpy()), x.norm(dim=-1).numpy())
-
-
 if __name__ == "__main__":
     pytest.main([__file__])

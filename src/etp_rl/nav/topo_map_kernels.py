@@ -4,7 +4,7 @@ planner's pair distances, over the map's own arrays.
 Why: written in torch, one step's map update was a few hundred small tensor ops (a few µs each, whatever B is),
 the largest share of ``TopoNavEnv``'s step on the MP3D graphs (up to 13 candidates per step). The kernels
 work in place on numpy views of the ``TopoMap`` tensors and give bit-identical maps: distances are float32
-fused multiply-add chains as torch's ``vector_norm`` computes them on CPU (:func:`_norm3`), every min keeps the
+fused multiply-add chains as torch's ``vector_norm`` computes them on CPU (``_numba_fma.norm32``), every min keeps the
 first minimum, and the reservoir draws stay one ``torch.rand`` per candidate slot in the same order (merged rows
 first, then new ghosts), drawn by the caller between :func:`slot_decide` and :func:`slot_observe`.
 ``tests/nav/test_topo_map_fast.py`` compares every kernel with the torch version it replaced.
@@ -15,23 +15,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from etp_rl._numba_fma import norm32
+
 __all__ = ["mark_and_link", "slot_decide", "slot_observe", "floyd_warshall_into", "ghost_distances_into",
            "pair_features_into"]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _fma32(a, b, c):
-    # float32 fma: a*b is exact in float64 (24+24 bits), so one float64 add and one rounding to float32
-    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _norm3(x, y, z):
-    """‖(x, y, z)‖ in float32 exactly as torch's CPU ``vector_norm`` (an fma chain, then sqrt)."""
-    acc = np.float32(x * x)
-    acc = _fma32(y, y, acc)
-    acc = _fma32(z, z, acc)
-    return np.float32(np.sqrt(acc))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -54,12 +41,12 @@ def mark_and_link(view_cand, adj, vis_pos, vis_n, idx, node, cand_pos, cand_view
             for j in range(vis_n[i]):
                 if j == n:
                     continue
-                d = _norm3(vis_pos[i, j, 0] - cand_pos[k, c, 0], vis_pos[i, j, 1] - cand_pos[k, c, 1],
+                d = norm32(vis_pos[i, j, 0] - cand_pos[k, c, 0], vis_pos[i, j, 1] - cand_pos[k, c, 1],
                            vis_pos[i, j, 2] - cand_pos[k, c, 2])
                 if d < best:
                     best, bj = d, j
             if best < radius:
-                w = _norm3(vis_pos[i, n, 0] - vis_pos[i, bj, 0], vis_pos[i, n, 1] - vis_pos[i, bj, 1],
+                w = norm32(vis_pos[i, n, 0] - vis_pos[i, bj, 0], vis_pos[i, n, 1] - vis_pos[i, bj, 1],
                            vis_pos[i, n, 2] - vis_pos[i, bj, 2])
                 w = min(w, adj[i, n, bj])
                 adj[i, n, bj] = w
@@ -91,7 +78,7 @@ def slot_decide(c, rest, idx, cand_pos, g_alive, g_sum, g_cnt, g_obs, g_front, o
             if not g_alive[i, g]:
                 continue
             cnt = max(g_cnt[i, g], np.float32(1.0))
-            d = _norm3(g_sum[i, g, 0] / cnt - px, g_sum[i, g, 1] / cnt - py, g_sum[i, g, 2] / cnt - pz)
+            d = norm32(g_sum[i, g, 0] / cnt - px, g_sum[i, g, 1] / cnt - py, g_sum[i, g, 2] / cnt - pz)
             if d < best:
                 best, bg = d, g
         if best < radius:

@@ -23,31 +23,14 @@ import time
 import numba
 import numpy as np
 import torch
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
+from etp_rl._numba_fma import fma32
 from etp_rl.sim.house.catalog import WALL_HEIGHT_M
 from etp_rl.sim.house.render import _NS, _SHADE_HI, _SHADE_LO, _rays, _shade_packed, _shaded_wall_table
 from etp_rl.sim.house.scene import SceneBatch
 from etp_rl.sim.house.textures import WALL_NA, WALL_NY, WALL_PERIOD_M
 
 __all__ = ["render_panorama_numba"]
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """float32 ``a * b + c`` with one rounding (``llvm.fma``): torch's CPU ``addcmul(c, a, b)`` kernels are
-    compiled with FMA contraction, and the renderer's ``addcmul`` calls (wall texture row, floor texel, box face
-    heights) must round the same way for the images to match at face and texel edges."""
-    sig = types.float32(types.float32, types.float32, types.float32)
-
-    def codegen(context, builder, signature, args):
-        f32 = ir.FloatType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [f32], ir.FunctionType(f32, [f32, f32, f32]))
-        return builder.call(fn, args)
-
-    return sig, codegen
-
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
 def _trunc(x):
@@ -200,7 +183,7 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                 yk, sf_h, sft_h = yck[h], sfc[h], sft[h]
                 for w in range(W):
                     s_w = sw[w]
-                    yrow = _fma(yk, s_w, hcky)
+                    yrow = fma32(yk, s_w, hcky)
                     if yrow >= zero and yrow < np.float32(WALL_NY):
                         t = min(max(_trunc(yrow), 0), WALL_NY - 1) + base[w]
                         colour[h, w] = wall_tab[min(max(t, 0), n_wall - 1)]
@@ -211,8 +194,8 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                             colour[h, w] = ceil_row[h]
                         else:
                             sf = min(sft_h, sfw[w])
-                            fi = _trunc(_fma(dx[k, r0 + w], sf, fox))
-                            fj = _trunc(_fma(dz[k, r0 + w], sf, foz))
+                            fi = _trunc(fma32(dx[k, r0 + w], sf, fox))
+                            fj = _trunc(fma32(dz[k, r0 + w], sf, foz))
                             t = fi * floor_nz + fj + frow
                             colour[h, w] = floor[min(max(t, 0), n_floor - 1)]
             # ---- partial boxes, far to near
@@ -230,8 +213,8 @@ def _render_kernel(boxes, valid, box_rgb, box_top, scene_row, room_grid, grid_or
                     lid_c = _shade(box_top[k, b], shl, f255)
                     for h in range(H):
                         y = yc[h]
-                        yf = _fma(y, si, hc)
-                        yb = _fma(y, so, hc)
+                        yf = fma32(y, si, hc)
+                        yb = fma32(y, so, hc)
                         if yf >= y0 and yf <= y1:
                             colour[h, w] = side
                             depth[h, w] = si

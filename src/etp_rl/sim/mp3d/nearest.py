@@ -14,14 +14,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from etp_rl._numba_fma import norm32
+
 __all__ = ["nearest_nodes_into"]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _hypot32(dx, dz):
-    acc = np.float32(dx * dx)
-    acc = np.float32(np.float64(dz) * np.float64(dz) + np.float64(acc))  # fma: dz*dz is exact in float64
-    return np.float32(np.sqrt(acc))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -39,7 +34,7 @@ def nearest_nodes_into(pts, scan, floor, node_off, n_nodes, floor_tol, node, err
         off = node_off[s]
         best, bn, bd, by = np.float32(np.inf), 0, np.float32(0.0), np.float32(0.0)
         for j in range(n_nodes[s]):
-            dxz = _hypot32(px - floor[off + j, 0], pz - floor[off + j, 2])
+            dxz = norm32(px - floor[off + j, 0], pz - floor[off + j, 2], np.float32(0.0))
             dy = py - floor[off + j, 1]
             ady = abs(dy)
             cost = np.float32(np.float32(big + dxz) + ady) if ady > floor_tol else dxz
