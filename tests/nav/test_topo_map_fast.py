@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 import pytest
 import torch
 
@@ -66,51 +63,26 @@ def _random_walks(B: int, steps: int, seed: int, Nv: int = 12, Ng: int = 24):
         node = m.add_node(idx, pos, torch.full((B,), t + 2), front)
 
 
-def _reference_features(m: TopoMap, cur, heading, rows) -> dict[str, torch.Tensor]:
-    """``TopoMap.features`` as first written in torch (gathers, cats and masks over the full padded tensors)."""
-    r = slice(None) if rows is None else rows
+def _reference_graph_features(m: TopoMap, cur, rows) -> dict[str, torch.Tensor]:
+    """The parts of ``TopoMap.features`` the pair kernel now computes, as first written in torch: ``pair_dist``
+    and the graph-distance / path-length columns (5, 6) of ``pos_fts`` (the geometric columns are unchanged
+    torch code)."""
     d = _reference_distances(m, rows)
     Nv, Ng = m.Nv, m.Ng
-    vis_pos, vis_n = m.vis_pos[r], m.vis_n[r]
-    B = vis_pos.shape[0]
+    B = rows.numel()
     bi = torch.arange(B)
-    vis_real = torch.arange(Nv)[None] < vis_n[:, None]
-    g_real = m.g_alive[r]
-    pos = torch.cat([vis_pos, m.ghost_pos_of(r)], 1)  # [K,Nv+Ng,3]
-    cpos = vis_pos[bi, cur]  # [K,3]
-    delta = pos - cpos[:, None]
-    dxz = delta[..., [0, 2]].norm(dim=-1)
-    dn = delta.norm(dim=-1)
-    yaw_t = torch.atan2(-delta[..., 0], -delta[..., 2])
-    rel_ccw = torch.remainder(yaw_t - heading[:, None], 2 * math.pi)
-    h = torch.where(dxz > 1e-6, torch.remainder(2 * math.pi - rel_ccw, 2 * math.pi), 0.0)  # clockwise
-    # deviation: true elevation from the y (up) axis; the reference's arcsin(dz/|d|) is a frame quirk (spec §3)
-    e = torch.where(dn > 1e-6, torch.asin((delta[..., 1] / dn.clamp_min(1e-6)).clamp(-1, 1)), 0.0)
-    sp_c = d["sp"][bi, cur]  # [B,Nv]
+    real = torch.cat([torch.arange(Nv)[None] < m.vis_n[rows, None], m.g_alive[rows]], 1)
     hop_c = d["hops"][bi, cur]
-    g_graph = d["vg"][bi, cur]  # [B,Ng]
-    f_best = d["vg_front"][bi, cur]  # [B,Ng]
-    g_hops = torch.gather(hop_c, 1, f_best) + 2  # (nodes on the path to the front) + 1
-    d_graph = torch.cat([sp_c, g_graph], 1)
+    g_hops = torch.gather(hop_c, 1, d["vg_front"][bi, cur]) + 2  # (nodes on the path to the front) + 1
+    d_graph = torch.cat([d["sp"][bi, cur], d["vg"][bi, cur]], 1)
     n_steps = torch.cat([hop_c + 1, g_hops], 1)
-    real = torch.cat([vis_real, g_real], 1)
     fin = lambda x, v: torch.where(torch.isfinite(x), x, v)  # noqa: E731
-    fts = torch.stack([h.sin(), h.cos(), e.sin(), e.cos(), dn / MAX_DIST, fin(d_graph, MAX_DIST) / MAX_DIST,
-                       fin(n_steps, MAX_STEP) / MAX_STEP], -1) * real[..., None]
-    pos_fts = torch.cat([torch.zeros(B, 1, 7), fts], 1)
-    # pair distances [N,N]: visited-visited sp, visited-ghost vg, ghost-ghost gg; STOP row/col and padding 0
-    top = torch.cat([d["sp"], d["vg"]], 2)
-    bot = torch.cat([d["vg"].transpose(1, 2), d["gg"]], 2)
-    pd = torch.cat([top, bot], 1)
-    pd = fin(pd, MAX_DIST).clamp_max(MAX_DIST) / MAX_DIST
-    pd = pd * real[:, :, None] * real[:, None, :]
+    cols = torch.stack([fin(d_graph, MAX_DIST) / MAX_DIST, fin(n_steps, MAX_STEP) / MAX_STEP], -1) * real[..., None]
+    pd = torch.cat([torch.cat([d["sp"], d["vg"]], 2), torch.cat([d["vg"].transpose(1, 2), d["gg"]], 2)], 1)
+    pd = fin(pd, MAX_DIST).clamp_max(MAX_DIST) / MAX_DIST * real[:, :, None] * real[:, None, :]
     pair = torch.zeros(B, 1 + Nv + Ng, 1 + Nv + Ng)
     pair[:, 1:, 1:] = pd
-    step_ids = torch.cat([torch.zeros(B, 1, dtype=torch.long), m.vis_step[r] * vis_real,
-                          torch.zeros(B, Ng, dtype=torch.long)], 1)
-    node_mask = torch.cat([torch.ones(B, 1, dtype=torch.bool), real], 1)
-    return {"pos_fts": pos_fts, "pair_dist": pair, "step_ids": step_ids, "node_mask": node_mask,
-            "ghost_mask": g_real.clone()}
+    return {"graph_cols": torch.cat([torch.zeros(B, 1, 2), cols], 1), "pair_dist": pair}
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -132,9 +104,9 @@ def test_features_equal_reference(seed: int) -> None:
         for rows in (torch.arange(6), torch.tensor([4, 1])):
             cur = (m.vis_n[rows] - 1 - (t % 2)).clamp(min=0)
             heading = torch.rand(rows.numel(), generator=torch.Generator().manual_seed(t)) * 6.3
-            got, want = m.features(cur, heading, rows=rows), _reference_features(m, cur, heading, rows)
-            for k in want:
-                assert torch.equal(got[k], want[k]), (k, t)
+            got, want = m.features(cur, heading, rows=rows), _reference_graph_features(m, cur, rows)
+            assert torch.equal(got["pair_dist"], want["pair_dist"]), t
+            assert torch.equal(got["pos_fts"][..., 5:], want["graph_cols"]), t
             checked += 1
     assert checked >= 6
 
