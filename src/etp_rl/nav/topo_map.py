@@ -8,8 +8,9 @@ it; else within ``merge_radius_m`` of an alive ghost's mean position it merges (
 ghost is consumed. Graph distances are all-pairs shortest paths over visited nodes (batched Floyd–Warshall);
 a ghost is reached through its best front: d(v, g) = min_f sp(v, f) + |f − g|.
 
-Candidates are merged by the numba kernels of ``topo_map_kernels`` (in place on this map's arrays, one call per
-candidate slot); the only Python loop here is over the Nv pivots of Floyd–Warshall (batched over B).
+The merge rules, Floyd–Warshall, the node/ghost distances and the pair features run as the numba kernels of
+``topo_map_kernels``, in place on this map's arrays; the only Python loop here is over the candidate slots of a
+step (one pair of kernel calls each, batched over the maps, with that slot's reservoir draws between them).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ __all__ = ["TopoMap", "floyd_warshall", "MAX_DIST", "MAX_STEP"]
 def _np(t: torch.Tensor, dtype) -> np.ndarray:
     """A contiguous numpy array of ``t`` (a view when it already is one of ``dtype``) for the kernels."""
     return np.ascontiguousarray(t.detach().numpy(), dtype=dtype)
+
 
 MAX_DIST = 30.0  # m, distance scale of pos_fts / pair_dist (spec §3)
 MAX_STEP = 10.0  # hop scale of pos_fts
