@@ -6,10 +6,13 @@ Sections (each prints a table; ``--json`` saves everything):
    the chosen configs at B in ``--batches``, with 10-40 real nodes and 80-150 real text tokens per sample,
    against a per-sample loop (B=1 calls on unpadded inputs, Python loops over nodes for node features) checked
    equal to the batched logits.
+1b. ``bound``: the most any batched implementation could gain over the per-sample loop in fp32 on this core
+   (the loop's matmul FLOPs at the measured fp32 matmul peak), at the largest B.
 2. ``padding``: text encode (+ one navigation forward) on real R2R val_unseen instruction lengths: padded to 150
    (the reference's ``max_text_len``) vs padded to the batch's longest vs trimmed + packed (the default).
-3. ``bf16``: fp32 vs bf16 autocast vs bf16 weights (``bf16_inference``, grad-free only) at the issue's anchor
-   shape (B=32, L=80, N=30), with the logit error of each.
+3. ``bf16``: fp32 vs bf16 autocast vs bf16 weights (``bf16_inference`` without grad, ``bf16_training`` with)
+   at the issue's anchor shape (B=32, L=80, N=30), with the logit error of each and, for forward+backward,
+   the agreement of the parameter gradients with fp32.
 
 Run: ``python benchmarks/bench_planner.py --configs tiny base paper --batches 8 32 --json out.json``.
 Timings are the min (and median) over ``--reps`` interleaved runs after one warm-up, with ``torch.set_num_threads(--threads)``.
@@ -30,6 +33,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 from torch.profiler import ProfilerActivity, profile
+from torch.utils.flop_counter import FlopCounterMode
 
 import etp_rl
 from etp_rl.envs.contract import (
@@ -49,7 +53,7 @@ from etp_rl.envs.contract import (
     ObsDims,
     synthetic_observation,
 )
-from etp_rl.models import ETPPlanner, PlannerConfig, make_tokenizer, tokenize
+from etp_rl.models import TEXT_EMBEDS, ETPPlanner, PlannerConfig, make_tokenizer, tokenize
 from etp_rl.paths import data_root
 
 CONF = Path(etp_rl.__file__).parent / "conf" / "model"
@@ -245,13 +249,80 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
                     res[key + "_gps"] = B / v["min_ms"] * 1e3
                 res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
                 res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
-            # the timed batch itself (length buckets only start at B >= 16) against the per-sample loop
+            # the timed batch itself against the per-sample loop
             fin = torch.isfinite(outs["batched"])
             assert torch.equal(fin, torch.isfinite(outs["single"]))
             res["batch_max_abs_err"] = float((outs["batched"][fin] - outs["single"][fin]).abs().max())
             assert res["batch_max_abs_err"] < 1e-5, f"{name} B={B}: logits differ by {res['batch_max_abs_err']}"
             print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
             rows.append(res)
+    return rows
+
+
+def fp32_matmul_peak_gflops(reps: int = 5) -> float:
+    """This core's fp32 matmul rate (GFLOP/s): the best of square and planner-shaped (FFN) sgemms."""
+    best = 0.0
+    for m, k, n in ((2048, 2048, 2048), (4096, 768, 3072), (4096, 3072, 768)):
+        a, b = torch.randn(m, k), torch.randn(k, n)
+        a @ b
+        t = min(_time_once(lambda: a @ b) for _ in range(reps))
+        best = max(best, 2 * m * k * n / t / 1e9)
+    return best
+
+
+def _time_once(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _flops(fn) -> int:
+    with FlopCounterMode(display=False) as fc:
+        fn()
+    return fc.get_total_flops()
+
+
+def bench_bound(names, B, reps, reps_paper):
+    """Upper bound on the batched / per-sample ratio in fp32 on this CPU. Any batched implementation does at
+    least the per-sample loop's matmul FLOPs (the loop runs on unpadded text and real nodes only), so it needs at
+    least ``flops / peak`` seconds; ``bound = per-sample time / (flops / peak)``. ``FlopCounterMode`` counts
+    matmuls only (elementwise work, and the CPU flash-attention kernel, are not counted), which makes the bound
+    generous, not tight."""
+    peak = fp32_matmul_peak_gflops()
+    rows = []
+    for name in names:
+        cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
+        torch.manual_seed(0)
+        p = ETPPlanner(cfg).eval()
+        td = make_batch(cfg, B, seed=2 + B)  # the speed section's batch
+        tgt = td[EXPERT_ACTION]
+
+        def fwd(f):
+            def g():
+                with torch.no_grad():
+                    f(p, td)
+            return g
+
+        def fwdbwd(f):
+            def g():
+                p.zero_grad(set_to_none=True)
+                nll(f(p, td), tgt).backward()
+            return g
+
+        batched = lambda p, td: p(td)
+        fns = {"fwd": fwd(batched), "fwd_ps": fwd(per_sample_logits),
+               "fwdbwd": fwdbwd(batched), "fwdbwd_ps": fwdbwd(per_sample_logits)}
+        res = {"config": name, "B": B, "fp32_peak_gflops": peak}
+        for key, fn in fns.items():
+            res[key + "_gflop"] = _flops(fn) / 1e9
+        for key, v in timed(fns, reps_paper if name == "paper" else reps).items():
+            res[key + "_ms"] = v["min_ms"]
+            res[key + "_gflops"] = res[key + "_gflop"] / v["min_ms"] * 1e3
+        for key in ("fwd", "fwdbwd"):
+            res[key + "_ratio"] = res[key + "_ps_ms"] / res[key + "_ms"]
+            res[key + "_ratio_bound"] = res[key + "_ps_ms"] / (res[key + "_ps_gflop"] / peak * 1e3)
+        print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
+        rows.append(res)
     return rows
 
 
@@ -329,6 +400,10 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
     res = {"config": name, "B": B, "L": L, "N": nodes}
     with torch.no_grad():
         text, tmask = p.encode_text(ids, mask, task)
+    td_te = td.clone()  # navigation only: the planner's own forward on precomputed (grad-free) text embeddings
+    td_te[TEXT_EMBEDS] = text
+    td_te[ATTENTION_MASK] = tmask
+    grads = {}
     fns = {}
     for prec in ("fp32", "bf16"):
         on = prec == "bf16"
@@ -343,11 +418,13 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
 
         def navbwd(on=on):
             p.zero_grad(set_to_none=True)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=on):
-                _, _, logits = p.graph_forward(text, tmask, td)
-            nll(logits, tgt).backward()
+            p.cfg.autocast_bf16 = on
+            nll(p(td_te), tgt).backward()
+            p.cfg.autocast_bf16 = False
 
         fns.update({f"text_{prec}": enc, f"nav_fwd_{prec}": nav, f"nav_fwdbwd_{prec}": navbwd})
+        navbwd()
+        grads[prec] = {n: q.grad.clone() for n, q in p.named_parameters() if q.grad is not None}
         p.cfg.autocast_bf16 = on
         with torch.no_grad():
             res[f"logits_{prec}"] = p(td)  # full forward (text + navigation) under the config switch
@@ -375,7 +452,31 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
             p.cfg.autocast_bf16 = p.cfg.bf16_inference = False
         return f
 
-    fns.update({"text_bf16w": enc_w, "nav_fwd_bf16w": nav_w, "full_fwd_fp32": full(False, False),
+    def navbwd_w():  # ``bf16_training``: differentiable bf16 cast of the weights, fp32 gradients
+        p.zero_grad(set_to_none=True)
+        p.cfg.bf16_training = True
+        nll(p(td_te), tgt).backward()
+        p.cfg.bf16_training = False
+
+    navbwd_w()
+    grads["bf16w"] = {n: q.grad.clone() for n, q in p.named_parameters() if q.grad is not None}
+    p.zero_grad(set_to_none=True)
+    g32 = torch.cat([g.flatten() for g in grads["fp32"].values()])
+    for prec, sfx in (("bf16", ""), ("bf16w", "_w")):
+        assert grads[prec].keys() == grads["fp32"].keys()
+        g = torch.cat([x.flatten() for x in grads[prec].values()])
+        res["grad_cos" + sfx] = float(torch.nn.functional.cosine_similarity(g, g32, dim=0))
+        res["grad_rel_err" + sfx] = float((g - g32).norm() / g32.norm())
+        # per tensor (the concatenation is dominated by the largest gradients); the attention key biases have a
+        # zero gradient in exact arithmetic (softmax is shift-invariant), so tensors with norm < 1e-6 are skipped
+        big = [n for n in grads["fp32"] if grads["fp32"][n].norm() >= 1e-6]
+        cos = [float(torch.nn.functional.cosine_similarity(grads[prec][n].flatten(), grads["fp32"][n].flatten(), 0))
+               for n in big]
+        rel = [float((grads[prec][n] - grads["fp32"][n]).norm() / grads["fp32"][n].norm()) for n in big]
+        res["grad_cos_per_tensor_min" + sfx] = min(cos)
+        res["grad_rel_err_per_tensor_median" + sfx] = statistics.median(rel)
+    fns.update({"nav_fwdbwd_bf16w": navbwd_w, "text_bf16w": enc_w, "nav_fwd_bf16w": nav_w,
+                "full_fwd_fp32": full(False, False),
                 "full_fwd_bf16": full(True, False), "full_fwd_bf16w": full(False, True)})
     p.cfg.bf16_inference = True
     with torch.no_grad():
@@ -398,7 +499,7 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
         res["kl_fp32_bf16_mean" + sfx] = float(kl.mean())
     for key in ("text", "nav_fwd", "nav_fwdbwd", "full_fwd"):
         res[f"{key}_ratio"] = res[f"{key}_fp32_ms"] / res[f"{key}_bf16_ms"]
-    for key in ("text", "nav_fwd", "full_fwd"):
+    for key in ("text", "nav_fwd", "nav_fwdbwd", "full_fwd"):
         res[f"{key}_ratio_w"] = res[f"{key}_fp32_ms"] / res[f"{key}_bf16w_ms"]
     print(json.dumps(res), flush=True)
     return res
@@ -430,6 +531,8 @@ def main() -> None:
     t0 = time.time()
     if "speed" in args.sections:
         out["speed"] = bench_speed(args.configs, args.batches, args.reps, args.reps_paper)
+    if "bound" in args.sections:
+        out["bound"] = bench_bound(args.configs, max(args.batches), args.reps, args.reps_paper)
     if "speed_bf16" in args.sections:
         out["speed_bf16"] = bench_speed_bf16(args.configs, args.batches, args.reps, args.reps_paper)
     if "memory" in args.sections:

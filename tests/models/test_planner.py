@@ -18,10 +18,11 @@ from etp_rl.envs.contract import (
     POS_FTS,
     RGB_FEATS,
     STEP_IDS,
+    TASK_ID,
     VIEW_CAND,
     ObsDims,
 )
-from etp_rl.models import TEXT_EMBEDS
+from etp_rl.models import RFT_TRAINABLE, TEXT_EMBEDS, freeze
 
 
 def _extend_and_permute(td: TensorDict, new: ObsDims, seed: int) -> tuple[TensorDict, torch.Tensor]:
@@ -200,7 +201,8 @@ def test_bf16_autocast_training_gradients_close_to_fp32():
 
 
 def test_bf16_inference_weight_copy():
-    """bf16_inference: no-grad calls use a bf16 weight copy (cast once, refreshed on update); grad calls stay fp32."""
+    """bf16_inference: no-grad calls use a bf16 weight copy (cast once, refreshed per parameter on update); grad
+    calls stay fp32."""
     p = tiny_planner().eval()
     td = obs(4, seed=8)
     with torch.no_grad():
@@ -208,19 +210,101 @@ def test_bf16_inference_weight_copy():
         p.cfg.bf16_inference = True
         l16 = p(td)
         w = p.bf16_weights()
-        assert p(td).equal(l16) and p.bf16_weights() is w  # cached copy reused
+        assert p(td).equal(l16)
+        assert all(p.bf16_weights()[n] is t for n, t in w.items())  # cached copy reused, tensor for tensor
     fin = torch.isfinite(l32)
     assert l16.dtype == torch.float32 and not l16.equal(l32)
     assert (l16[fin] - l32[fin]).abs().max() < 0.05
     assert all(v.dtype == torch.bfloat16 for v in w.values())
     torch.testing.assert_close(p(td)[fin], l32[fin], atol=1e-6, rtol=1e-6)  # grad enabled: the fp32 weights
     with torch.no_grad():
-        p.sap_head.net[-1].bias.add_(1.0)  # an in-place update (optimizer step) refreshes the copy
-        assert p.bf16_weights() is not w
+        p.sap_head.net[-1].bias.add_(1.0)  # an in-place update (optimizer step) refreshes that parameter only
+        w2 = p.bf16_weights()
+        changed = {n for n in w if w2[n] is not w[n]}
+        assert changed == {f"sap_head.net.{len(p.sap_head.net) - 1}.bias"}, changed
         torch.testing.assert_close(p(td)[fin], l16[fin] + 1.0, atol=0.02, rtol=0)
     p.train()  # train mode (dropout in sampling) works on the bf16 path too
     with torch.no_grad():
         assert torch.isfinite(p(td)[fin]).all()
+
+
+def _grads(p) -> dict[str, torch.Tensor]:
+    return {n: q.grad.clone() for n, q in p.named_parameters() if q.grad is not None}
+
+
+def test_bf16_training_gradients_reach_fp32_weights():
+    """bf16_training: logits and fp32 gradients ~ the fp32 ones; frozen parts get none and are cast once."""
+    p = tiny_planner().eval()
+    td = obs(4, seed=8)
+    fin = torch.isfinite(p(td).detach())
+    runs = {}
+    for on in (False, True):
+        p.zero_grad(set_to_none=True)
+        p.cfg.bf16_training = on
+        out = p(td)
+        out[fin].logsumexp(0).backward()
+        runs[on] = out.detach(), _grads(p)
+    p.cfg.bf16_training = False
+    (l32, g32), (l16, g16) = runs[False], runs[True]
+    assert l16.dtype == torch.float32 and not l16.equal(l32)
+    assert (l16[fin] - l32[fin]).abs().max() < 0.05
+    assert g16.keys() == g32.keys() and all(g.dtype == torch.float32 for g in g16.values())
+    flat = lambda g: torch.cat([v.flatten() for v in g.values()])
+    assert torch.nn.functional.cosine_similarity(flat(g16), flat(g32), dim=0) > 0.99
+    # RFT-style freeze: frozen parts get no gradient, their bf16 copy is cached across calls
+    freeze(p, trainable=RFT_TRAINABLE)
+    p.cfg.bf16_training = True
+    for rep in range(2):
+        p.zero_grad(set_to_none=True)
+        p(td)[fin].logsumexp(0).backward()
+        cached = p.bf16_weights(frozen_only=True)
+        if rep == 0:
+            first = cached
+    assert all(cached[n] is t for n, t in first.items())
+    trainable = {n for n, q in p.named_parameters() if q.requires_grad}
+    assert set(_grads(p)) <= trainable and not trainable & set(first)
+    assert set(_grads(p)) == {n for n in g32 if n in trainable}
+
+
+def test_bf16_training_with_text_embeds_leaves_text_encoder_alone():
+    """Precomputed text embeddings: the trainable text encoder is not cast (its only used row, the panorama
+    type embedding, is) and gets no gradient besides that row; logits match the path that encodes the text."""
+    p = tiny_planner().eval()
+    td = obs(4, seed=8)
+    with torch.no_grad():
+        text, _ = p.encode_text(td[INPUT_IDS], td[ATTENTION_MASK], td[TASK_ID])
+    td_te = td.clone()
+    td_te[TEXT_EMBEDS] = text
+    p.cfg.bf16_training = True
+    via_key = p(td_te)
+    fin = torch.isfinite(via_key)
+    via_key[fin].sum().backward()
+    p.cfg.bf16_training = False
+    got = {n for n, q in p.named_parameters() if q.grad is not None and n.startswith("text_encoder.")}
+    assert got == {"text_encoder.embeddings.token_type_embeddings.weight"}
+    with torch.no_grad():
+        p.cfg.bf16_inference = True
+        ref = p(td)
+    assert (via_key.detach()[fin] - ref[fin]).abs().max() < 0.05
+
+
+def test_bf16_training_mlm_logits():
+    """mlm_logits (pretraining) runs on the bf16 weight cast too, with fp32 gradients into the tied embeddings."""
+    p = tiny_planner().eval()
+    td = obs(3, seed=4)
+    ids, am, task = td[INPUT_IDS], td[ATTENTION_MASK], td[TASK_ID]
+    outs = {}
+    for on in (False, True):
+        p.zero_grad(set_to_none=True)
+        p.cfg.bf16_training = on
+        out = p.mlm_logits(ids, am, task, obs=td)
+        out.logsumexp(-1).mean().backward()
+        outs[on] = out.detach(), p.text_encoder.embeddings.word_embeddings.weight.grad.clone()
+    p.cfg.bf16_training = False
+    (a, ga), (b, gb) = outs[False], outs[True]
+    assert b.dtype == torch.float32 and (a - b).abs().max() < 0.05
+    assert gb.dtype == torch.float32
+    assert torch.nn.functional.cosine_similarity(ga.flatten(), gb.flatten(), dim=0) > 0.99
 
 
 def test_dpft_packed_equals_padded_layers():

@@ -71,7 +71,12 @@ class PlannerConfig:
     bf16_inference: bool = False
     """Grad-free calls (rollouts, evaluation) run on a bfloat16 copy of the weights, cast once and refreshed when
     the weights change, with no autocast (activations stay bf16, LN/softmax included); logits in float32.
-    Calls with grad enabled are unchanged (fp32, or autocast per ``autocast_bf16``)."""
+    Calls with grad enabled follow ``bf16_training`` (else fp32, or autocast per ``autocast_bf16``)."""
+    bf16_training: bool = False
+    """Calls with grad enabled (training updates) run the same code on a *differentiable* bf16 cast of the
+    trainable weights (frozen parts reuse the cached bf16 copy), with no autocast: activations, LN, softmax and
+    GELU in bf16, attention as bf16 matmuls. Gradients arrive on the fp32 master weights in fp32 (the cast's
+    backward); logits in float32. Faster than ``autocast_bf16`` for forward+backward, slightly less exact."""
 
     def __post_init__(self) -> None:
         if self.hidden_size % self.num_heads:

@@ -21,6 +21,7 @@ __all__ = [
     "Packing",
     "PreLNLayer",
     "additive_key_mask",
+    "math_attention",
     "sdpa",
 ]
 
@@ -35,19 +36,29 @@ def sdpa(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor |
          ) -> torch.Tensor:
     """``scaled_dot_product_attention`` [B,h,Lq,d] with the additive mask cast to the query dtype.
 
-    Under bf16 autocast with autograd on CPU, the core runs in float32 on the bf16-rounded q/k/v: torch's CPU
-    flash-attention *backward* in bf16 is 7-10x slower than in fp32 (measured, torch 2.13), which made bf16
-    training slower than it should be. Grad-free bf16 calls keep the bf16 kernel (fast forward, AMX).
+    bf16 with autograd on CPU (autocast or ``bf16_training``) runs ``math_attention`` instead: torch's CPU
+    flash-attention *backward* in bf16 is 7-10x slower than in fp32 (measured, torch 2.13), while two bf16
+    matmuls and a softmax run on AMX. Grad-free bf16 calls keep the flash kernel (fast forward).
     """
+    if mask is not None and mask.dtype != q.dtype:
+        mask = mask.to(q.dtype)  # autocast / bf16 weights: the mask follows the query dtype
     if q.dtype == torch.bfloat16 and q.device.type == "cpu" and torch.is_grad_enabled() and (
             q.requires_grad or k.requires_grad or v.requires_grad):
-        with torch.autocast("cpu", enabled=False):  # else autocast casts the fp32 inputs back to bf16
-            out = F.scaled_dot_product_attention(q.float(), k.float(), v.float(),
-                                                 attn_mask=None if mask is None else mask.float(), dropout_p=dropout_p)
-        return out.to(q.dtype)
-    if mask is not None and mask.dtype != q.dtype:
-        mask = mask.to(q.dtype)  # autocast: SDPA wants the mask in the query dtype
+        return math_attention(q, k, v, mask, dropout_p)
     return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout_p)
+
+
+def math_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None, dropout_p: float
+                   ) -> torch.Tensor:
+    """``softmax(q k^T / sqrt(d) + mask) v`` written out ([B,h,Lq,d]), same semantics as SDPA (dropout on the
+    attention weights). Every query row must see at least one unmasked key (else NaN), as the planner's are."""
+    scores = torch.matmul(q * q.shape[-1] ** -0.5, k.transpose(-1, -2))
+    if mask is not None:
+        scores = scores + mask
+    probs = scores.softmax(-1)
+    if dropout_p > 0.0:
+        probs = F.dropout(probs, dropout_p)
+    return torch.matmul(probs, v)
 
 
 class MultiHeadAttention(nn.Module):

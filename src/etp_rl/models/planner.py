@@ -13,7 +13,9 @@ Flow for a batch of observations (any batch shape; flattened to [B] inside):
    tokens and real nodes only, SDPA on the padded layout); logits are scattered back to the contract's N with
    ``-inf`` outside ``action_mask``.
 4. precision: fp32; ``autocast_bf16`` (autocast, with or without grad); ``bf16_inference`` (grad-free calls on
-   a cached bf16 weight copy, ``bf16_weights()``).
+   a cached bf16 weight copy, ``bf16_weights()``); ``bf16_training`` (calls with grad on a differentiable bf16
+   cast of the trainable weights, frozen ones from the cache). Both bf16-weight paths run the same module code
+   through ``torch.func.functional_call``.
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ log = logging.getLogger(__name__)
 TEXT_EMBEDS = ("instruction", "text_embeds")
 """Optional observation key: precomputed text embeddings [B,L',H] (L' <= L), used instead of the encoder."""
 
+_ALWAYS_CAST = ("text_encoder.embeddings.token_type_embeddings.weight",)
+"""Used outside its part (the panorama tokens' type row), so cast even when ``text`` is unused."""
+
 PARTS = {
     "text": "text_encoder",
     "pano": "pano_encoder",
@@ -74,6 +79,18 @@ def _trim_len(mask: torch.Tensor) -> int:
 def _param_version(module: nn.Module) -> tuple[int, ...]:
     # in-place updates (optimizer steps, load_state_dict) bump ``_version``: a cheap staleness check
     return tuple(p._version for p in module.parameters())
+
+
+class _Method(nn.Module):
+    """Wraps one planner method as a module's ``forward``, so ``functional_call`` can run any public pass
+    (``forward``, ``mlm_logits``) on substituted weights (names prefixed ``planner.``)."""
+
+    def __init__(self, planner: nn.Module, method: str):
+        super().__init__()
+        self.planner, self.method = planner, method
+
+    def forward(self, *args, **kwargs):
+        return getattr(self.planner, self.method)(*args, **kwargs)
 
 
 class ETPPlanner(nn.Module):
@@ -103,7 +120,7 @@ class ETPPlanner(nn.Module):
         self.dropout_in_frozen = cfg.dropout_in_frozen
         self.frozen_parts: tuple[str, ...] = ()
         self._text_cache: dict | None = None
-        self._bf16: dict | None = None  # bf16 weight copy of the bf16-inference path (not in state_dict)
+        self._bf16: dict[str, tuple] = {}  # name -> (version, data_ptr, bf16 copy); not in state_dict
         self._in_bf16 = False
         self.apply(self._init_weights)
         if cfg.pretrained_text:
@@ -243,24 +260,52 @@ class ETPPlanner(nn.Module):
         return t_pk.unpack(tp), g_pk.unpack(gp), logits
 
     # ------------------------------------------------------------------ public passes
-    def bf16_weights(self) -> dict[str, torch.Tensor]:
-        """The bfloat16 copy of every parameter (name -> tensor) used by ``bf16_inference``; cast once, and again
-        only after the fp32 weights changed (optimizer step, ``load_state_dict``)."""
-        version = _param_version(self)
-        if self._bf16 is None or self._bf16["version"] != version:
-            with torch.no_grad():
-                params = {n: p.detach().to(torch.bfloat16) for n, p in self.named_parameters()}
-            self._bf16 = {"version": version, "params": params}
-        return self._bf16["params"]
+    def bf16_weights(self, frozen_only: bool = False) -> dict[str, torch.Tensor]:
+        """Cached bfloat16 copy of every parameter (name -> tensor, no grad), or of the frozen ones only. A
+        parameter is re-cast only after it changed (optimizer step, ``load_state_dict``), so frozen parts are
+        cast once."""
+        out = {}
+        for n, p in self.named_parameters():
+            if frozen_only and p.requires_grad:
+                continue
+            key = (p._version, p.data_ptr())
+            c = self._bf16.get(n)
+            if c is None or c[:2] != key:
+                with torch.no_grad():
+                    c = self._bf16[n] = (*key, p.detach().to(torch.bfloat16))
+            out[n] = c[2]
+        return out
+
+    def _bf16_params(self, unused: tuple[str, ...] = ()) -> dict[str, torch.Tensor]:
+        """The weights of a bf16-weight call: the cached copy without grad; with grad, a differentiable cast of
+        the trainable parameters (its backward hands fp32 gradients to the fp32 weights) + the cached frozen.
+        Trainable parameters of the ``unused`` parts (``PARTS`` keys) are not cast (they stay fp32, untouched)."""
+        if not torch.is_grad_enabled():
+            return self.bf16_weights()
+        cached = self.bf16_weights(frozen_only=True)
+        skip = tuple(PARTS[u] + "." for u in unused)
+        return {n: cached[n] if n in cached else p.to(torch.bfloat16) for n, p in self.named_parameters()
+                if n in cached or n in _ALWAYS_CAST or not n.startswith(skip)}
+
+    def _bf16_call(self, method: str, *args, unused: tuple[str, ...] = (), **kwargs):
+        """Run ``method`` on bf16 weights when ``bf16_inference`` (no grad) / ``bf16_training`` (grad) asks for
+        it; None otherwise (the caller then runs in fp32 / autocast)."""
+        on = self.cfg.bf16_training if torch.is_grad_enabled() else self.cfg.bf16_inference
+        if not on or self._in_bf16:
+            return None
+        self._in_bf16 = True
+        try:  # same module code on the bf16 weights; modes (train/eval, frozen parts) are this module's
+            params = {"planner." + n: t for n, t in self._bf16_params(unused).items()}
+            return torch.func.functional_call(_Method(self, method), params, args, kwargs, strict=False)
+        finally:
+            self._in_bf16 = False
 
     def forward(self, obs: TensorDictBase) -> torch.Tensor:
         """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions."""
-        if self.cfg.bf16_inference and not torch.is_grad_enabled() and not self._in_bf16:
-            self._in_bf16 = True
-            try:  # same module code on the bf16 weights; modes (train/eval, frozen parts) are this module's
-                return torch.func.functional_call(self, self.bf16_weights(), (obs,), strict=False)
-            finally:
-                self._in_bf16 = False
+        unused = ("mlm_head", "text") if TEXT_EMBEDS in obs.keys(include_nested=True) else ("mlm_head",)
+        out = self._bf16_call("forward", obs, unused=unused)
+        if out is not None:
+            return out
         shape = obs.batch_size
         flat = obs.reshape(-1) if len(shape) != 1 else obs
         with self._autocast(flat[NODE_MASK].device):
@@ -282,6 +327,9 @@ class ETPPlanner(nn.Module):
         ``positions`` [B,L] bool selects the predicted tokens -> [P, vocab]; without it -> [B, L', vocab] over
         the batch's trimmed length L'.
         """
+        out = self._bf16_call("mlm_logits", input_ids_masked, attention_mask, task_id, obs, positions)
+        if out is not None:
+            return out
         with self._autocast(input_ids_masked.device):
             text, mask = self.encode_text(input_ids_masked, attention_mask, task_id)
             if obs is not None:

@@ -28,3 +28,4 @@ text_cache: true           # reuse text embeddings across an episode's steps whe
 text_packing: true         # text layers compute on real tokens only (false: padded, as the reference)
 autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)
 bf16_inference: false      # grad-free calls (rollouts, evaluation) on a cached bf16 weight copy
+bf16_training: false       # calls with grad on a differentiable bf16 weight cast (fp32 master weights)
