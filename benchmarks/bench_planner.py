@@ -313,8 +313,10 @@ def bench_bound(names, B, reps, reps_paper):
         fns = {"fwd": fwd(batched), "fwd_ps": fwd(per_sample_logits),
                "fwdbwd": fwdbwd(batched), "fwdbwd_ps": fwdbwd(per_sample_logits)}
         res = {"config": name, "B": B, "fp32_peak_gflops": peak}
-        for key, fn in fns.items():
-            res[key + "_gflop"] = _flops(fn) / 1e9
+        for key, f in (("fwd", batched), ("fwd_ps", per_sample_logits)):  # the module tracker needs grad mode
+            res[key + "_gflop"] = _flops(lambda: f(p, td)) / 1e9
+        for key in ("fwdbwd", "fwdbwd_ps"):
+            res[key + "_gflop"] = _flops(fns[key]) / 1e9
         for key, v in timed(fns, reps_paper if name == "paper" else reps).items():
             res[key + "_ms"] = v["min_ms"]
             res[key + "_gflops"] = res[key + "_gflop"] / v["min_ms"] * 1e3
@@ -454,6 +456,7 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
 
     def navbwd_w():  # ``bf16_training``: differentiable bf16 cast of the weights, fp32 gradients
         p.zero_grad(set_to_none=True)
+        p._bf16.clear()  # as after an optimizer step: every weight changed, so every one is cast again
         p.cfg.bf16_training = True
         nll(p(td_te), tgt).backward()
         p.cfg.bf16_training = False

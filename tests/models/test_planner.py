@@ -260,10 +260,36 @@ def test_bf16_training_gradients_reach_fp32_weights():
         cached = p.bf16_weights(frozen_only=True)
         if rep == 0:
             first = cached
-    assert all(cached[n] is t for n, t in first.items())
+    assert all(cached[n].data_ptr() == t.data_ptr() for n, t in first.items())  # not re-cast
     trainable = {n for n, q in p.named_parameters() if q.requires_grad}
     assert set(_grads(p)) <= trainable and not trainable & set(first)
     assert set(_grads(p)) == {n for n in g32 if n in trainable}
+
+
+def test_bf16_training_casts_once_per_weight_update():
+    """Two grad calls before a step (pretraining: SAP + MLM) share one cast; a step re-casts only what changed;
+    the planner deep-copies with differentiable copies cached (the copy starts with an empty cache)."""
+    import copy
+
+    p = tiny_planner().eval()
+    p.cfg.bf16_training = True
+    td = obs(3, seed=4)
+    opt = torch.optim.SGD(p.sap_head.parameters(), lr=0.1)
+    ptrs = []
+    for _ in range(2):
+        sap = p(td).clamp_min(-1e4).sum()
+        after_sap = {n: t.data_ptr() for n, (_, t) in p._bf16.items()}
+        loss = sap + p.mlm_logits(td[INPUT_IDS], td[ATTENTION_MASK], td[TASK_ID]).sum()
+        ptrs.append({n: t.data_ptr() for n, (_, t) in p._bf16.items()})
+        assert all(ptrs[-1][n] == v for n, v in after_sap.items())  # the MLM call reused the SAP call's casts
+        loss.backward()
+        opt.step()
+        opt.zero_grad()
+    p2 = copy.deepcopy(p)
+    p.cfg.bf16_training = p2.cfg.bf16_training = False
+    moved = {n for n in ptrs[0] if ptrs[0][n] != ptrs[1][n]}
+    assert moved == {n for n, _ in p.sap_head.named_parameters(prefix="sap_head")}
+    assert len(p2._bf16) == 0 and torch.equal(p2(td), p(td))
 
 
 def test_bf16_training_with_text_embeds_leaves_text_encoder_alone():

@@ -37,3 +37,22 @@ def test_schedule_known_values():
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+def test_fused_adamw_matches_the_default_update():
+    """``fused=True`` runs torch's fused kernel and gives the same weights as the default loop, to rounding."""
+    torch.manual_seed(0)
+    models = [nn.Sequential(nn.Linear(6, 5), nn.LayerNorm(5)) for _ in range(2)]
+    models[1].load_state_dict(models[0].state_dict())
+    opts = [make_optimizer(m, lr=1e-2, weight_decay=0.01, fused=f) for m, f in zip(models, (False, True))]
+    assert opts[1].defaults["fused"] and not opts[0].defaults["fused"]
+    x = torch.randn(8, 6)
+    w0 = models[0][0].weight.detach().clone()
+    for _ in range(5):
+        for m, o in zip(models, opts):
+            o.zero_grad()
+            m(x).square().mean().backward()
+            o.step()
+    for a, b in zip(models[0].parameters(), models[1].parameters()):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
+    assert (models[1][0].weight - w0).abs().max() > 1e-2  # the weights did move

@@ -23,3 +23,6 @@ class OptimConfig:
     """Final lr / peak lr."""
     max_grad_norm: float | None = None
     """Gradient-norm clip; null = no clipping."""
+    fused: bool = False
+    """torch's fused AdamW kernel: the same update up to float rounding, several times faster on CPU. Off by
+    default so that recorded runs reproduce bit for bit."""

@@ -81,6 +81,17 @@ def _param_version(module: nn.Module) -> tuple[int, ...]:
     return tuple(p._version for p in module.parameters())
 
 
+class _CastCache(dict):
+    """The planner's bf16 weight copies. Copies and pickles of the planner start with an empty cache (its
+    differentiable entries are not graph leaves, which ``deepcopy`` refuses)."""
+
+    def __deepcopy__(self, memo) -> _CastCache:
+        return _CastCache()
+
+    def __reduce__(self):
+        return _CastCache, ()
+
+
 class _Method(nn.Module):
     """Wraps one planner method as a module's ``forward``, so ``functional_call`` can run any public pass
     (``forward``, ``mlm_logits``) on substituted weights (names prefixed ``planner.``)."""
@@ -120,7 +131,7 @@ class ETPPlanner(nn.Module):
         self.dropout_in_frozen = cfg.dropout_in_frozen
         self.frozen_parts: tuple[str, ...] = ()
         self._text_cache: dict | None = None
-        self._bf16: dict[str, tuple] = {}  # name -> (version, data_ptr, bf16 copy); not in state_dict
+        self._bf16 = _CastCache()  # name -> ((version, data_ptr), bf16 copy); not in state_dict, copies, pickles
         self._in_bf16 = False
         self.apply(self._init_weights)
         if cfg.pretrained_text:
@@ -260,32 +271,36 @@ class ETPPlanner(nn.Module):
         return t_pk.unpack(tp), g_pk.unpack(gp), logits
 
     # ------------------------------------------------------------------ public passes
-    def bf16_weights(self, frozen_only: bool = False) -> dict[str, torch.Tensor]:
-        """Cached bfloat16 copy of every parameter (name -> tensor, no grad), or of the frozen ones only. A
-        parameter is re-cast only after it changed (optimizer step, ``load_state_dict``), so frozen parts are
-        cast once."""
-        out = {}
-        for n, p in self.named_parameters():
-            if frozen_only and p.requires_grad:
-                continue
-            key = (p._version, p.data_ptr())
-            c = self._bf16.get(n)
-            if c is None or c[:2] != key:
+    def _bf16_cast(self, name: str, p: nn.Parameter, differentiable: bool) -> torch.Tensor:
+        """bf16 copy of one parameter, cached until the parameter changes (``_version``: optimizer step,
+        ``load_state_dict``). A differentiable copy (its backward hands fp32 gradients to ``p``) also serves
+        grad-free calls, detached, so every parameter is cast at most once per weight update."""
+        key = (p._version, p.data_ptr())
+        c = self._bf16.get(name)
+        if c is None or c[0] != key or (differentiable and not c[1].requires_grad):
+            if differentiable:
+                t = p.to(torch.bfloat16)
+            else:
                 with torch.no_grad():
-                    c = self._bf16[n] = (*key, p.detach().to(torch.bfloat16))
-            out[n] = c[2]
-        return out
+                    t = p.detach().to(torch.bfloat16)
+            c = self._bf16[name] = (key, t)
+        t = c[1]
+        return t if differentiable or not t.requires_grad else t.detach()
+
+    def bf16_weights(self, frozen_only: bool = False) -> dict[str, torch.Tensor]:
+        """The cached bfloat16 copy of every parameter (name -> tensor, no grad), or of the frozen ones only."""
+        return {n: self._bf16_cast(n, p, False) for n, p in self.named_parameters()
+                if not (frozen_only and p.requires_grad)}
 
     def _bf16_params(self, unused: tuple[str, ...] = ()) -> dict[str, torch.Tensor]:
-        """The weights of a bf16-weight call: the cached copy without grad; with grad, a differentiable cast of
-        the trainable parameters (its backward hands fp32 gradients to the fp32 weights) + the cached frozen.
-        Trainable parameters of the ``unused`` parts (``PARTS`` keys) are not cast (they stay fp32, untouched)."""
+        """The weights of a bf16-weight call: the cached copy without grad; with grad, differentiable copies of
+        the trainable parameters (fp32 gradients reach the fp32 weights) and plain ones of the frozen. Trainable
+        parameters of the ``unused`` parts (``PARTS`` keys) are left out (they stay fp32, untouched)."""
         if not torch.is_grad_enabled():
             return self.bf16_weights()
-        cached = self.bf16_weights(frozen_only=True)
         skip = tuple(PARTS[u] + "." for u in unused)
-        return {n: cached[n] if n in cached else p.to(torch.bfloat16) for n, p in self.named_parameters()
-                if n in cached or n in _ALWAYS_CAST or not n.startswith(skip)}
+        return {n: self._bf16_cast(n, p, p.requires_grad) for n, p in self.named_parameters()
+                if not p.requires_grad or n in _ALWAYS_CAST or not n.startswith(skip)}
 
     def _bf16_call(self, method: str, *args, unused: tuple[str, ...] = (), **kwargs):
         """Run ``method`` on bf16 weights when ``bf16_inference`` (no grad) / ``bf16_training`` (grad) asks for

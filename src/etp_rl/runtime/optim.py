@@ -12,9 +12,13 @@ __all__ = ["make_optimizer", "make_scheduler", "lr_multiplier"]
 
 
 def make_optimizer(
-    model: nn.Module, *, lr: float, weight_decay: float = 0.01, betas: tuple[float, float] = (0.9, 0.98)
+    model: nn.Module, *, lr: float, weight_decay: float = 0.01, betas: tuple[float, float] = (0.9, 0.98),
+    fused: bool = False,
 ) -> torch.optim.AdamW:
-    """AdamW over the trainable parameters; no weight decay on biases and LayerNorm weights (reference)."""
+    """AdamW over the trainable parameters; no weight decay on biases and LayerNorm weights (reference).
+
+    ``fused``: torch's fused AdamW kernel (one pass per tensor, CPU and CUDA) instead of the default per-tensor
+    loop; same update up to float rounding, several times faster on CPU (benchmarks/README.md)."""
     decay, no_decay = [], []
     for name, p in model.named_parameters():
         if not p.requires_grad:
@@ -23,7 +27,8 @@ def make_optimizer(
     if not decay and not no_decay:
         raise ValueError("the model has no trainable parameters (check the `trainable` setting)")
     groups = [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-    return torch.optim.AdamW([g for g in groups if g["params"]], lr=lr, betas=tuple(betas))
+    return torch.optim.AdamW([g for g in groups if g["params"]], lr=lr, betas=tuple(betas),
+                             fused=True if fused else None)
 
 
 def lr_multiplier(

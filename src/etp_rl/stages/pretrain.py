@@ -128,7 +128,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     planner = build_planner(cfg, env)
     ckpt = resume_or_init(ctx, cfg, planner)
     o = p.optim
-    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
+                               fused=o.fused)
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=p.num_steps, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     gen = torch.Generator().manual_seed(int(cfg.seed))

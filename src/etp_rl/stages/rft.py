@@ -58,7 +58,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         loss_fn.load_state_dict(ckpt["loss"])  # restores the frozen reference too
     advantage = GroupAdvantage(**OmegaConf.to_container(r.advantage, resolve=True), group_size=G)
     o = r.optim
-    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+    optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
+                               fused=o.fused)
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
