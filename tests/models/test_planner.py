@@ -378,3 +378,27 @@ def test_bad_shapes_raise():
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_caches_follow_optimizer_steps(fused):
+    """torch's fused AdamW does not bump ``_version`` by itself; the models package's step hook does, so the text
+    cache and the bf16 weight copies see every optimizer step (a stale bf16 copy once stopped learning)."""
+    p = tiny_planner().eval()
+    td = obs(3, seed=4)
+    opt = torch.optim.AdamW(p.parameters(), lr=1e-2, fused=fused)
+    p.cfg.bf16_inference = True
+    with torch.no_grad():
+        before = p(td)  # fills the text cache and the bf16 copies
+    p.cfg.bf16_inference = False
+    p(td)[torch.isfinite(before)].sum().backward()
+    v0 = p.sap_head.net[0].weight._version
+    opt.step()
+    assert p.sap_head.net[0].weight._version > v0
+    p.cfg.bf16_inference = True
+    with torch.no_grad():
+        after = p(td)
+        p.clear_text_cache()
+        p._bf16.clear()
+        fresh = p(td)
+    assert torch.equal(after, fresh) and not torch.equal(after, before)

@@ -20,6 +20,7 @@ from etp_rl.models.text_encoder import (
     resolve_pretrained_path,
     tokenize,
 )
+from etp_rl.models.version_counter import bump_fused_step_versions
 
 __all__ = [
     "LOGITS_KEY",
@@ -30,6 +31,7 @@ __all__ = [
     "PlannerConfig",
     "PlannerPolicy",
     "TextEncoder",
+    "bump_fused_step_versions",
     "freeze",
     "keep_freed_cpu_memory",
     "load_pretrained_text_encoder",

@@ -76,9 +76,10 @@ def _trim_len(mask: torch.Tensor) -> int:
     return max(int((ar * mask).max()), 1)
 
 
-def _param_version(module: nn.Module) -> tuple[int, ...]:
-    # in-place updates (optimizer steps, load_state_dict) bump ``_version``: a cheap staleness check
-    return tuple(p._version for p in module.parameters())
+def _param_version(module: nn.Module) -> tuple[tuple[int, int], ...]:
+    # in-place updates (optimizer steps, load_state_dict) bump ``_version`` (fused optimizers too: see
+    # ``version_counter``); the storage catches ``p.data = ...``: a cheap staleness check
+    return tuple((p._version, p.data_ptr()) for p in module.parameters())
 
 
 class _CastCache(dict):
@@ -133,6 +134,7 @@ class ETPPlanner(nn.Module):
         self._text_cache: dict | None = None
         self._bf16 = _CastCache()  # name -> ((version, data_ptr), bf16 copy); not in state_dict, copies, pickles
         self._in_bf16 = False
+        self._text_version: tuple = ()
         self.apply(self._init_weights)
         if cfg.pretrained_text:
             load_pretrained_text_encoder(self.text_encoder, cfg.pretrained_text)
@@ -195,8 +197,9 @@ class ETPPlanner(nn.Module):
 
     def _cached_encode(self, uniq: torch.Tensor) -> torch.Tensor:
         """Reuse the embeddings of instructions seen in the previous no-grad call (same weights and mode)."""
-        state = (self.text_encoder.training, self.cfg.autocast_bf16, self._in_bf16, _param_version(self.text_encoder),
-                 uniq.device)
+        # on the bf16-weight path the module holds the bf16 copies; key on the fp32 weights, taken before the swap
+        weights = self._text_version if self._in_bf16 else _param_version(self.text_encoder)
+        state = (self.text_encoder.training, self.cfg.autocast_bf16, self._in_bf16, weights, uniq.device)
         c = self._text_cache
         if c is None or c["state"] != state:
             emb = self._encode_keys(uniq)
@@ -308,6 +311,7 @@ class ETPPlanner(nn.Module):
         on = self.cfg.bf16_training if torch.is_grad_enabled() else self.cfg.bf16_inference
         if not on or self._in_bf16:
             return None
+        self._text_version = _param_version(self.text_encoder)  # the fp32 weights, for the text cache
         self._in_bf16 = True
         try:  # same module code on the bf16 weights; modes (train/eval, frozen parts) are this module's
             params = {"planner." + n: t for n, t in self._bf16_params(unused).items()}
