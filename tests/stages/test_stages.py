@@ -141,3 +141,23 @@ def test_unbuilt_or_bad_stage_inputs_fail_clearly(tmp_path):
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+def test_bf16_weights_and_fused_adamw_run_every_stage(tmp_path):
+    """``model.bf16_training`` / ``bf16_inference`` with fused AdamW through the whole pipeline: every stage
+    runs and its updates reach the fp32 weights (a stale bf16 copy under the fused optimizer once froze them)."""
+    flags = ("model.bf16_training=true", "model.bf16_inference=true", "pretrain.optim.fused=true",
+             "sft.optim.fused=true", "rft.optim.fused=true")
+    cfg = box_cfg("pipeline", tmp_path, "pretrain.num_steps=8", "pretrain.num_collect_episodes=8",
+                  "pretrain.val_samples=4", "pretrain.val_every=4", "pretrain.optim.lr=1e-3", "sft.num_iters=2",
+                  "sft.num_envs=4", "sft.eval_every=1", "sft.eval_episodes=4", "rft.num_iters=1", "rft.group_size=2",
+                  "rft.num_groups=2", "rft.eval_episodes=4", "pipeline.eval_episodes=4", *flags)
+    table = run_stage(cfg)
+    assert set(table) == {"pretrain", "sft", "rft"}
+    rows = read_jsonl(tmp_path / "pretrain" / "metrics.jsonl")
+    assert rows[-1]["train/loss"] < rows[0]["train/loss"]  # pretraining learns on the bf16 copies
+    ckpt = {s: load_checkpoint(tmp_path / s / "checkpoints" / n)["model"]
+            for s, n in (("pretrain", "ckpt_8.pt"), ("sft", "best.pt"), ("rft", "ckpt_1.pt"))}  # rft starts at sft best
+    assert any(not torch.equal(ckpt["pretrain"][k], ckpt["sft"][k]) for k in ckpt["sft"])
+    changed = {k.split(".")[0] for k in ckpt["rft"] if not torch.equal(ckpt["sft"][k], ckpt["rft"][k])}
+    assert changed and changed <= {"dpft", "refine", "sap_head"}, changed
