@@ -201,6 +201,28 @@ def bench_speed_bf16(names, batches, reps, reps_paper, check_b=4):
     return rows
 
 
+def speed_fns(p: ETPPlanner, td, outs: dict | None = None) -> dict:
+    """The four timed calls: batched / per-sample (``_ps``) forward (no grad) and forward+backward (CE to the
+    expert action). The forwards leave their logits in ``outs`` under their key."""
+    outs = {} if outs is None else outs
+    tgt = td[EXPERT_ACTION]
+    logits = {"": lambda: p(td), "_ps": lambda: per_sample_logits(p, td)}
+
+    def fwd(sfx):
+        def f():
+            with torch.no_grad():
+                outs["fwd" + sfx] = logits[sfx]()
+        return f
+
+    def fwdbwd(sfx):
+        def f():
+            p.zero_grad(set_to_none=True)
+            nll(logits[sfx](), tgt).backward()
+        return f
+
+    return {"fwd": fwd(""), "fwd_ps": fwd("_ps"), "fwdbwd": fwdbwd(""), "fwdbwd_ps": fwdbwd("_ps")}
+
+
 def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
     rows = []
     for name in names:
@@ -218,28 +240,9 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
         assert err < 1e-5, f"{name}: batched vs per-sample logits differ by {err}"
         for B in batches:
             td = make_batch(cfg, B, seed=2 + B)
-            tgt = td[EXPERT_ACTION]
-
             outs = {}  # the last logits of each forward, compared after timing (no extra calls)
-
-            def fwd_batched():
-                with torch.no_grad():
-                    outs["batched"] = p(td)
-
-            def fwd_single():
-                with torch.no_grad():
-                    outs["single"] = per_sample_logits(p, td)
-
-            def bwd_batched():
-                p.zero_grad(set_to_none=True)
-                nll(p(td), tgt).backward()
-
-            def bwd_single():
-                p.zero_grad(set_to_none=True)
-                nll(per_sample_logits(p, td), tgt).backward()
-
             res = {"config": name, "B": B, "check_max_abs_err": err}
-            fns = {"fwd": fwd_batched, "fwd_ps": fwd_single, "fwdbwd": bwd_batched, "fwdbwd_ps": bwd_single}
+            fns = speed_fns(p, td, outs)
             if memory_only:
                 for key, fn in fns.items():
                     res[key + "_peak_mib"] = peak_alloc_mib(fn)
@@ -250,9 +253,9 @@ def bench_speed(names, batches, reps, reps_paper, check_b=4, memory_only=False):
                 res["fwd_ratio"] = res["fwd_ps_ms"] / res["fwd_ms"]
                 res["fwdbwd_ratio"] = res["fwdbwd_ps_ms"] / res["fwdbwd_ms"]
             # the timed batch itself against the per-sample loop
-            fin = torch.isfinite(outs["batched"])
-            assert torch.equal(fin, torch.isfinite(outs["single"]))
-            res["batch_max_abs_err"] = float((outs["batched"][fin] - outs["single"][fin]).abs().max())
+            fin = torch.isfinite(outs["fwd"])
+            assert torch.equal(fin, torch.isfinite(outs["fwd_ps"]))
+            res["batch_max_abs_err"] = float((outs["fwd"][fin] - outs["fwd_ps"][fin]).abs().max())
             assert res["batch_max_abs_err"] < 1e-5, f"{name} B={B}: logits differ by {res['batch_max_abs_err']}"
             print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res.items()}), flush=True)
             rows.append(res)
@@ -264,16 +267,9 @@ def fp32_matmul_peak_gflops(reps: int = 5) -> float:
     best = 0.0
     for m, k, n in ((2048, 2048, 2048), (4096, 768, 3072), (4096, 3072, 768)):
         a, b = torch.randn(m, k), torch.randn(k, n)
-        a @ b
-        t = min(_time_once(lambda: a @ b) for _ in range(reps))
-        best = max(best, 2 * m * k * n / t / 1e9)
+        ms = timed({"mm": lambda: a @ b}, reps)["mm"]["min_ms"]
+        best = max(best, 2 * m * k * n / ms / 1e6)
     return best
-
-
-def _time_once(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
 
 
 def _flops(fn) -> int:
@@ -295,26 +291,10 @@ def bench_bound(names, B, reps, reps_paper):
         torch.manual_seed(0)
         p = ETPPlanner(cfg).eval()
         td = make_batch(cfg, B, seed=2 + B)  # the speed section's batch
-        tgt = td[EXPERT_ACTION]
-
-        def fwd(f):
-            def g():
-                with torch.no_grad():
-                    f(p, td)
-            return g
-
-        def fwdbwd(f):
-            def g():
-                p.zero_grad(set_to_none=True)
-                nll(f(p, td), tgt).backward()
-            return g
-
-        batched = lambda p, td: p(td)
-        fns = {"fwd": fwd(batched), "fwd_ps": fwd(per_sample_logits),
-               "fwdbwd": fwdbwd(batched), "fwdbwd_ps": fwdbwd(per_sample_logits)}
+        fns = speed_fns(p, td)
         res = {"config": name, "B": B, "fp32_peak_gflops": peak}
-        for key, f in (("fwd", batched), ("fwd_ps", per_sample_logits)):  # the module tracker needs grad mode
-            res[key + "_gflop"] = _flops(lambda: f(p, td)) / 1e9
+        for key, f in (("fwd", lambda: p(td)), ("fwd_ps", lambda: per_sample_logits(p, td))):  # grad mode:
+            res[key + "_gflop"] = _flops(f) / 1e9  # the flop counter's module tracker needs it
         for key in ("fwdbwd", "fwdbwd_ps"):
             res[key + "_gflop"] = _flops(fns[key]) / 1e9
         for key, v in timed(fns, reps_paper if name == "paper" else reps).items():

@@ -253,11 +253,12 @@ def test_bf16_training_gradients_reach_fp32_weights():
     assert torch.nn.functional.cosine_similarity(flat(g16), flat(g32), dim=0) > 0.99
     # RFT-style freeze: frozen parts get no gradient, their bf16 copy is cached across calls
     freeze(p, trainable=RFT_TRAINABLE)
+    frozen = {n for n, q in p.named_parameters() if not q.requires_grad}
     p.cfg.bf16_training = True
     for rep in range(2):
         p.zero_grad(set_to_none=True)
         p(td)[fin].logsumexp(0).backward()
-        cached = p.bf16_weights(frozen_only=True)
+        cached = {n: t for n, t in p.bf16_weights().items() if n in frozen}
         if rep == 0:
             first = cached
     assert all(cached[n].data_ptr() == t.data_ptr() for n, t in first.items())  # not re-cast
@@ -376,10 +377,6 @@ def test_bad_shapes_raise():
         p(td)
 
 
-if __name__ == "__main__":
-    pytest.main([__file__])
-
-
 @pytest.mark.parametrize("fused", [False, True])
 def test_caches_follow_optimizer_steps(fused):
     """torch's fused AdamW does not bump ``_version`` by itself; the models package's step hook does, so the text
@@ -402,3 +399,7 @@ def test_caches_follow_optimizer_steps(fused):
         p._bf16.clear()
         fresh = p(td)
     assert torch.equal(after, fresh) and not torch.equal(after, before)
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])

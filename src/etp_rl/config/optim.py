@@ -24,5 +24,5 @@ class OptimConfig:
     max_grad_norm: float | None = None
     """Gradient-norm clip; null = no clipping."""
     fused: bool = False
-    """torch's fused AdamW kernel: the same update up to float rounding, several times faster on CPU. Off by
-    default so that recorded runs reproduce bit for bit."""
+    """torch's fused AdamW kernel: the same update up to float rounding, faster on CPU (base pretraining step
+    4.50 -> 4.10 s). Off by default so that recorded runs reproduce bit for bit."""

@@ -76,10 +76,14 @@ def _trim_len(mask: torch.Tensor) -> int:
     return max(int((ar * mask).max()), 1)
 
 
-def _param_version(module: nn.Module) -> tuple[tuple[int, int], ...]:
+def _param_key(p: torch.Tensor) -> tuple[int, int]:
     # in-place updates (optimizer steps, load_state_dict) bump ``_version`` (fused optimizers too: see
     # ``version_counter``); the storage catches ``p.data = ...``: a cheap staleness check
-    return tuple((p._version, p.data_ptr()) for p in module.parameters())
+    return p._version, p.data_ptr()
+
+
+def _param_version(module: nn.Module) -> tuple[tuple[int, int], ...]:
+    return tuple(_param_key(p) for p in module.parameters())
 
 
 class _CastCache(dict):
@@ -278,7 +282,7 @@ class ETPPlanner(nn.Module):
         """bf16 copy of one parameter, cached until the parameter changes (``_version``: optimizer step,
         ``load_state_dict``). A differentiable copy (its backward hands fp32 gradients to ``p``) also serves
         grad-free calls, detached, so every parameter is cast at most once per weight update."""
-        key = (p._version, p.data_ptr())
+        key = _param_key(p)
         c = self._bf16.get(name)
         if c is None or c[0] != key or (differentiable and not c[1].requires_grad):
             if differentiable:
@@ -290,10 +294,9 @@ class ETPPlanner(nn.Module):
         t = c[1]
         return t if differentiable or not t.requires_grad else t.detach()
 
-    def bf16_weights(self, frozen_only: bool = False) -> dict[str, torch.Tensor]:
-        """The cached bfloat16 copy of every parameter (name -> tensor, no grad), or of the frozen ones only."""
-        return {n: self._bf16_cast(n, p, False) for n, p in self.named_parameters()
-                if not (frozen_only and p.requires_grad)}
+    def bf16_weights(self) -> dict[str, torch.Tensor]:
+        """The cached bfloat16 copy of every parameter (name -> tensor, no grad)."""
+        return {n: self._bf16_cast(n, p, False) for n, p in self.named_parameters()}
 
     def _bf16_params(self, unused: tuple[str, ...] = ()) -> dict[str, torch.Tensor]:
         """The weights of a bf16-weight call: the cached copy without grad; with grad, differentiable copies of

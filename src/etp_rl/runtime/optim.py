@@ -18,7 +18,7 @@ def make_optimizer(
     """AdamW over the trainable parameters; no weight decay on biases and LayerNorm weights (reference).
 
     ``fused``: torch's fused AdamW kernel (one pass per tensor, CPU and CUDA) instead of the default per-tensor
-    loop; same update up to float rounding, several times faster on CPU (benchmarks/README.md)."""
+    loop; same update up to float rounding (base pretraining step on CPU 4.50 -> 4.10 s, benchmarks/README.md)."""
     decay, no_decay = [], []
     for name, p in model.named_parameters():
         if not p.requires_grad:
