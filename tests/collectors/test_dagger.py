@@ -81,6 +81,15 @@ def test_teacher_ratio_reference_sequence():
     assert teacher_ratio(29999, decay_interval=5000) == pytest.approx(0.75**6)  # RxR: never 0 within 30k
 
 
+def test_teacher_ratio_minimum_keeps_the_teacher_after_the_cut():
+    got = [teacher_ratio(it, decay_interval=25, floor=0.15, minimum=0.3) for it in (0, 25, 50, 75, 100, 150, 400)]
+    # values above the minimum are kept; 0.237 and the cut-to-0 region are raised to 0.3
+    assert got == pytest.approx([0.75, 0.5625, 0.421875, 0.31640625, 0.3, 0.3, 0.3])
+    assert teacher_ratio(400, decay_interval=25, floor=0.15) == 0.0  # without it the teacher is gone
+    with pytest.raises(ValueError, match="minimum"):
+        teacher_ratio(0, minimum=1.5)
+
+
 def test_mixing_policy_extremes_and_rate():
     torch.manual_seed(0)
     td = TensorDict(obs=torch.zeros(4000, 8), action_mask=torch.ones(4000, N_ACT, dtype=torch.bool),

@@ -21,16 +21,21 @@ from torchrl.envs.utils import ExplorationType
 __all__ = ["teacher_ratio", "DAggerMixingPolicy", "make_dagger_collector"]
 
 
-def teacher_ratio(iteration: int, *, initial: float = 0.75, decay_interval: int = 2000, floor: float = 0.15) -> float:
-    """Expert probability p = initial^(floor(iteration / decay_interval) + 1), cut to 0 once p <= floor.
+def teacher_ratio(
+    iteration: int, *, initial: float = 0.75, decay_interval: int = 2000, floor: float = 0.15, minimum: float = 0.0
+) -> float:
+    """Expert probability p = initial^(floor(iteration / decay_interval) + 1), cut to 0 once p <= floor, then
+    raised to at least ``minimum``.
 
-    Reference (spec §7): initial 0.75, decay_interval 2000 (R2R) / 5000 (RxR), floor 0.15. ``floor=0`` disables
-    the cut.
+    Reference (spec §7): initial 0.75, decay_interval 2000 (R2R) / 5000 (RxR), floor 0.15, no minimum.
+    ``floor=0`` disables the cut; ``minimum > 0`` keeps the teacher acting on that share of the steps for good.
     """
     if iteration < 0 or decay_interval <= 0:
         raise ValueError(f"need iteration >= 0 and decay_interval > 0, got {iteration}, {decay_interval}")
+    if not 0.0 <= minimum <= 1.0:
+        raise ValueError(f"need 0 <= minimum <= 1, got {minimum}")
     p = initial ** (math.floor(iteration / decay_interval) + 1)
-    return 0.0 if p <= floor else p
+    return max(0.0 if p <= floor else p, minimum)
 
 
 class DAggerMixingPolicy(TensorDictModuleBase):

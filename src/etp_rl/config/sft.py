@@ -21,6 +21,8 @@ class SFTConfig:
     """Reference 2000 (R2R) / 5000 (RxR) iterations."""
     teacher_floor: float = 0.15
     """p is cut to 0 once <= this (reference 0.15)."""
+    teacher_min: float = 0.0
+    """Lower bound on p after the cut (reference 0: the teacher stops acting once p <= teacher_floor)."""
     student_action: str = "sample"
     """sample (reference, T = 1) | argmax."""
     num_collectors: int = 1

@@ -96,7 +96,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         t0 = time.perf_counter()
         # --- collect: one episode per slot, expert with probability beta
         beta = teacher_ratio(it, initial=s.teacher_initial, decay_interval=s.teacher_decay_interval,
-                             floor=s.teacher_floor)
+                             floor=s.teacher_floor, minimum=s.teacher_min)
         mixer.set_beta(beta)
         planner.train()
         batch = next(it_data)  # [B, T] self-contained steps, each with its expert label
