@@ -44,9 +44,11 @@ def main() -> None:
             ax.plot(*zip(*pts), marker="o" if key.startswith("eval/") else None, ms=3, label=name)
             ax.set_title(label)
             ax.set_xlabel("iteration")
-    axes[0].legend()
+    handles, labels = axes[0].get_legend_handles_labels()
+    ncol = min(len(labels), 5)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False)
     fig.suptitle(a.title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08 * -(-len(labels) // ncol), 1, 1))  # room for the legend rows below
     a.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(a.out, dpi=110)
     print(f"wrote {a.out}")
