@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["load_episodes", "parse_runs", "paired_table", "main"]
+__all__ = ["load_episodes", "main", "paired_table", "parse_runs"]
 
 
 def load_episodes(run: Path) -> dict[int, dict]:
