@@ -35,5 +35,7 @@ def test_mismatched_episodes_are_refused(tmp_path, capsys):
     b = _eval(tmp_path / "b", [0, 1])
     with pytest.raises(ValueError, match="not the same episodes"):
         paired_table(parse_runs([f"a={a}", f"b={b}"]), ["success"])
+    with pytest.raises(ValueError, match=r"no metric \['spl'\]; the episodes have \['success'\]"):
+        paired_table(parse_runs([f"a={a}"]), ["success", "spl"])
     assert main(["--runs", f"a={a}", f"b={tmp_path / 'missing'}", "--metrics", "success"]) == 1
     assert "episodes.jsonl" in capsys.readouterr().err

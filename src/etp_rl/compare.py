@@ -57,6 +57,10 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
         for s, (eps, base_eps) in enumerate(zip(seeds, base)):
             if eps.keys() != base_eps.keys():
                 raise ValueError(f"{name}, seed #{s}: not the same episodes as {base_name}")
+            missing = [m for m in metrics if m not in next(iter(eps.values()), {})]
+            if missing:
+                have = sorted(k for k in next(iter(eps.values()), {}) if k not in ("dataset_index", "episode_id", "scene_id"))
+                raise ValueError(f"{name}, seed #{s}: no metric {missing}; the episodes have {have}")
     head = ["run"] + [f"{m} (mean ± std over seeds)" for m in metrics]
     head += [f"Δ{m} vs {base_name} (± s.e.; per seed)" for m in metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -85,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         print(paired_table(parse_runs(a.runs), a.metrics))
-    except (FileNotFoundError, ValueError, KeyError) as e:
+    except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     return 0
