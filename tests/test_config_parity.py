@@ -37,7 +37,8 @@ def test_configs_compose(overrides):
         cfg = compose("config", overrides=overrides)
     assert cfg.stage.name in ("pipeline", "rft", "sft")
     assert set(cfg.rft.loss) == set(_kwargs(GRPOLoss.__init__))
-    assert cfg.sft.student_action == ("argmax" if "sft=improved" in overrides else "sample")
+    improved = "sft=improved" in overrides
+    assert (cfg.sft.student_action, cfg.sft.teacher_min) == (("argmax", 0.3) if improved else ("sample", 0.0))
 
 
 if __name__ == "__main__":
