@@ -5,7 +5,7 @@
                floor=runs/r2r_v3/seed{0,1,2}/sft_400_min03/eval_shuf_false
 
 Each ``--runs`` entry is ``NAME=DIR [DIR ...]`` (the shell expands the braces into one DIR per seed), where DIR is
-an ``stage=eval`` folder with ``episodes.jsonl``. The first entry is the baseline. For each metric the table gives
+a ``stage=eval`` folder with ``episodes.jsonl``. The first entry is the baseline. For each metric the table gives
 the mean ± sample std over seeds, and for the other rows the paired difference to the baseline: the mean over all
 (seed, episode) pairs ± its standard error (episode sampling only; the seed spread is the ± of the first
 column), and the difference per seed. Rows must cover the same episodes, seed by seed.
