@@ -14,11 +14,12 @@ column), and the difference per seed. Rows must cover the same episodes, seed by
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from etp_rl.runtime import read_jsonl
 
 __all__ = ["load_episodes", "main", "paired_table", "parse_runs"]
 
@@ -28,8 +29,7 @@ def load_episodes(run: Path) -> dict[int, dict]:
     f = run / "episodes.jsonl"
     if not f.is_file():
         raise FileNotFoundError(f"{f} not found: each DIR must be a stage=eval folder with an episodes.jsonl")
-    rows = [json.loads(line) for line in f.read_text().splitlines() if line.strip()]
-    return {int(r["episode_id"]): r for r in rows}
+    return {int(r["episode_id"]): r for r in read_jsonl(f)}
 
 
 def parse_runs(tokens: list[str]) -> dict[str, list[Path]]:
@@ -57,9 +57,10 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
         for s, (eps, base_eps) in enumerate(zip(seeds, base)):
             if eps.keys() != base_eps.keys():
                 raise ValueError(f"{name}, seed #{s}: not the same episodes as {base_name}")
-            missing = [m for m in metrics if m not in next(iter(eps.values()), {})]
+            first = next(iter(eps.values()), {})
+            missing = [m for m in metrics if m not in first]
             if missing:
-                have = sorted(k for k in next(iter(eps.values()), {}) if k not in ("dataset_index", "episode_id", "scene_id"))
+                have = sorted(k for k in first if k not in ("dataset_index", "episode_id", "scene_id"))
                 raise ValueError(f"{name}, seed #{s}: no metric {missing}; the episodes have {have}")
     head = ["run"] + [f"{m} (mean ± std over seeds)" for m in metrics]
     head += [f"Δ{m} vs {base_name} (± s.e.; per seed)" for m in metrics]
