@@ -100,11 +100,19 @@ def test_info_only_task_id_reads_back_as_none(tmp_path: Path) -> None:
 
 def test_test_split_style_episode_without_goals(tmp_path: Path) -> None:
     ep = VLNEpisode(**{**r2r_episode().__dict__, "goals": None, "reference_path": None, "info": None})
-    p = save_episodes(tmp_path / "t.json.gz", [ep])
+    with pytest.raises(EpisodeFormatError, match="missing field"):
+        save_episodes(tmp_path / "t.json.gz", [ep])  # goals are required unless asked otherwise
+    p = save_episodes(tmp_path / "t.json.gz", [ep], require_goals=False)
     raw = json.loads(gzip.decompress(p.read_bytes()))
     assert set(raw["episodes"][0]) == {"episode_id", "trajectory_id", "scene_id", "start_position",
                                        "start_rotation", "instruction"}
-    assert load_episodes(p).episodes == [ep]
+    assert load_episodes(p, split="test").episodes == [ep]  # the test splits ship no goals
+    assert load_episodes(p, split="test_challenge").episodes == [ep]
+    assert load_episodes(p, require_goals=False).episodes == [ep]
+    for split in (None, "val_unseen", "train"):
+        with pytest.raises(EpisodeFormatError) as ei:
+            load_episodes(p, split=split)
+        assert (ei.value.file, ei.value.episode_id, ei.value.field) == (str(p), 1, "goals")
 
 
 def test_writes_are_deterministic_and_plain_json_works(tmp_path: Path) -> None:
@@ -162,6 +170,16 @@ BAD_CASES = [
     ("bad task id", 0, ("info", "task_id"), 9, 1, "info.task_id", "one of"),
     ("goal with unknown key", 0, ("goals", 0, "rotation"), [0, 0, 0, 1], 1, "goals[0]", "unknown keys"),
     ("duplicate id", 2, ("episode_id",), 1, 1, "episode_id", "duplicate"),
+    # an episode without a goal, an instruction or a scene is not an episode
+    ("missing goals", 1, ("goals",), _DEL, 2, "goals", "missing"),
+    ("empty goals", 1, ("goals",), [], 2, "goals", "empty"),
+    ("empty instruction text", 0, ("instruction", "instruction_text"), "", 1, "instruction.instruction_text",
+     "empty"),
+    ("blank instruction text", 0, ("instruction", "instruction_text"), "  \n", 1, "instruction.instruction_text",
+     "empty"),
+    ("empty scene id", 2, ("scene_id",), "", 3, "scene_id", "empty"),
+    ("negative radius", 1, ("goals", 0, "radius"), -3.0, 2, "goals[0].radius", "negative"),
+    ("empty reference path", 0, ("reference_path",), [], 1, "reference_path", "empty"),
 ]
 
 
@@ -194,8 +212,9 @@ def test_truncated_gzip(tmp_path: Path) -> None:
         (gzip.compress(b"[1, 2]"), "object"),
         (gzip.compress(b'{"episodes": [], "extra": 1}'), "unknown keys"),
         (gzip.compress(b'{"instruction_vocab": {}}'), "missing"),
+        (gzip.compress(b'{"episodes": [], "instruction_vocab": {}}'), "empty list"),
     ],
-    ids=["not-gzip", "truncated-json", "not-utf8", "list-top", "unknown-top-key", "no-episodes"],
+    ids=["not-gzip", "truncated-json", "not-utf8", "list-top", "unknown-top-key", "no-episodes", "empty-episodes"],
 )
 def test_malformed_files(tmp_path: Path, payload: bytes, match: str) -> None:
     p = tmp_path / "x.json.gz"
@@ -230,6 +249,12 @@ def test_save_validates_and_writes_nothing_on_error(tmp_path: Path) -> None:
         save_episodes(tmp_path / "o.json.gz", [reserved])
     with pytest.raises(EpisodeFormatError, match="non-finite"):
         save_episodes(tmp_path / "o.json.gz", [VLNEpisode(**{**r2r_episode().__dict__, "info": {"x": math.inf}})])
+    with pytest.raises(EpisodeFormatError, match="empty list"):
+        save_episodes(tmp_path / "o.json.gz", [])
+    with pytest.raises(EpisodeFormatError, match="empty list") as ei:
+        save_episodes(tmp_path / "o.json.gz", [VLNEpisode(**{**r2r_episode(4).__dict__, "goals": ()})])
+    assert (ei.value.episode_id, ei.value.field) == (4, "goals")
+    assert not (tmp_path / "o.json.gz").exists()
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -297,6 +322,18 @@ def test_load_split_layout(tmp_path: Path) -> None:
         assert isinstance(ef, EpisodeFile) and ef.split == "val_seen" and len(ef) == 2
         assert ef.gt == {"1": gt_entry(), "2": gt_entry(1)}
     assert load_split(tmp_path, "test").gt is None
+
+
+def test_load_split_requires_goals_outside_the_test_splits(tmp_path: Path) -> None:
+    goalless = VLNEpisode(**{**r2r_episode(6).__dict__, "goals": None, "reference_path": None, "info": None})
+    for split in ("test", "val_unseen"):
+        save_episodes(tmp_path / split / f"{split}.json.gz", [goalless], VOCAB, require_goals=False)
+    assert load_split(tmp_path, "test").episodes == [goalless]
+    with pytest.raises(EpisodeFormatError, match="missing field") as ei:
+        load_split(tmp_path, "val_unseen")
+    assert (ei.value.file, ei.value.episode_id, ei.value.field) == (
+        str(tmp_path / "val_unseen" / "val_unseen.json.gz"), 6, "goals")
+    assert load_split(tmp_path, "val_unseen", require_goals=False).episodes == [goalless]
 
 
 def test_load_split_errors(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ from etp_rl.data.episode import Goal, GTTrajectory, Instruction, Quat, Vec3, VLN
 from etp_rl.data.errors import EpisodeFormatError, UnknownSplitError
 from etp_rl.data.r2r_discrete import R2R_SPLITS, R2RPath, load_r2r, load_r2r_split, save_r2r
 from etp_rl.data.vlnce_files import (
+    GOALLESS_SPLITS,
     KNOWN_SPLITS,
     R2R_CE_DIRNAME,
     TASK_ID_INFO_KEY,
@@ -32,6 +33,7 @@ __all__ = [
     "UnknownSplitError",
     # R2R-CE / RxR-CE files
     "EpisodeFile",
+    "GOALLESS_SPLITS",
     "KNOWN_SPLITS",
     "R2R_CE_DIRNAME",
     "TASK_ID_INFO_KEY",

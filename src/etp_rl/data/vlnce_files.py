@@ -14,6 +14,12 @@ Conventions kept from the files:
   key reads as 1. An ``info`` holding only ``task_id`` reads back as ``info=None``.
 * Unknown instruction keys (RxR's ``annotator_id``, ``edit_distance``, ``timed_instruction``, ...) go to
   ``Instruction.extra``; unknown top-level episode keys (e.g. ``split``) to ``VLNEpisode.extra``.
+
+What must be there: at least one episode per file; a non-empty ``scene_id`` and ``instruction_text``; at least
+one goal per episode, each with a radius ``>= 0`` (or null); a ``reference_path`` of at least one point where
+present. Only the benchmark test splits (:data:`GOALLESS_SPLITS`: R2R-CE ``test``, RxR-CE ``test_challenge``)
+ship episodes without ``goals`` / ``reference_path`` / ``info``; a file read as one of them may omit the goals
+(``require_goals`` overrides the rule either way). An empty ``goals`` list is an error in every split.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from etp_rl.data.episode import Goal, GTTrajectory, Instruction, VLNEpisode
 from etp_rl.data.errors import EpisodeFormatError, UnknownSplitError
 
 __all__ = [
+    "GOALLESS_SPLITS",
     "KNOWN_SPLITS",
     "R2R_CE_DIRNAME",
     "TASK_ID_INFO_KEY",
@@ -55,6 +62,8 @@ KNOWN_SPLITS: dict[str, tuple[str, ...]] = {
     "rxr_ce": ("train", "val_seen", "val_unseen", "test_challenge"),
 }
 _ALL_SPLITS = frozenset(s for v in KNOWN_SPLITS.values() for s in v)
+#: Benchmark splits whose episodes have no goals (hidden for the leaderboard): goals may be absent there only.
+GOALLESS_SPLITS = frozenset(("test", "test_challenge"))
 R2R_CE_DIRNAME = "R2R_VLNCE_v1-3_preprocessed"
 TASK_ID_INFO_KEY = "task_id"
 VALID_TASK_IDS = (1, 2, 3)
@@ -172,6 +181,8 @@ def _parse_instruction(ctx: _Ctx, raw: Any) -> Instruction:
     if "instruction_text" not in raw:
         raise ctx.err("instruction.instruction_text", "missing field")
     text = _str(ctx, raw["instruction_text"], "instruction.instruction_text")
+    if not text.strip():
+        raise ctx.err("instruction.instruction_text", "empty instruction")
     tokens = raw.get("instruction_tokens")
     if tokens is not None:
         _list(ctx, tokens, "instruction.instruction_tokens")
@@ -194,6 +205,8 @@ _INSTRUCTION_KEYS = frozenset(("instruction_text", "instruction_tokens", "instru
 
 def _parse_goals(ctx: _Ctx, raw: Any) -> tuple[Goal, ...]:
     _list(ctx, raw, "goals")
+    if not raw:
+        raise ctx.err("goals", "empty list (an episode needs at least one goal)")
     goals = []
     for i, g in enumerate(raw):
         f = f"goals[{i}]"
@@ -206,11 +219,15 @@ def _parse_goals(ctx: _Ctx, raw: Any) -> tuple[Goal, ...]:
         pos = _vec(ctx, g["position"], 3, f"{f}.position")
         r = g.get("radius")
         radius = None if r is None else _num(ctx, r, f"{f}.radius")
+        if radius is not None and radius < 0:
+            raise ctx.err(f"{f}.radius", f"negative radius ({radius})")
         goals.append(Goal(pos, radius))  # type: ignore[arg-type]
     return tuple(goals)
 
 
-def episode_from_json(raw: Any, *, file: str | Path | None = None, index: int | None = None) -> VLNEpisode:
+def episode_from_json(
+    raw: Any, *, file: str | Path | None = None, index: int | None = None, require_goals: bool = True
+) -> VLNEpisode:
     """Parse and validate one episode object of an R2R-CE / RxR-CE file.
 
     Args:
@@ -219,6 +236,7 @@ def episode_from_json(raw: Any, *, file: str | Path | None = None, index: int | 
     Keyword Args:
         file: named in errors.
         index: position in the file, named in errors when the episode id itself is unreadable.
+        require_goals: a missing ``goals`` field is an error (False only for the test splits' episodes).
 
     Raises:
         EpisodeFormatError: naming the file, the episode id and the field.
@@ -233,6 +251,8 @@ def episode_from_json(raw: Any, *, file: str | Path | None = None, index: int | 
     eid = ctx.eid
     tid = _id(ctx, raw["trajectory_id"], "trajectory_id")
     scene = _str(ctx, raw["scene_id"], "scene_id")
+    if not scene.strip():
+        raise ctx.err("scene_id", "empty scene id")
     pos = _vec(ctx, raw["start_position"], 3, "start_position")
     rot = _vec(ctx, raw["start_rotation"], 4, "start_rotation")
     norm = math.sqrt(sum(x * x for x in rot))
@@ -254,9 +274,13 @@ def episode_from_json(raw: Any, *, file: str | Path | None = None, index: int | 
                 raise ctx.err(f"info.{TASK_ID_INFO_KEY}", f"expected one of {VALID_TASK_IDS}, got {task_id}")
             info = {k: v for k, v in info.items() if k != TASK_ID_INFO_KEY} or None
     goals = raw.get("goals")
+    if goals is None and require_goals:
+        raise ctx.err("goals", "missing field (only the test splits' episodes may have no goals)")
     goals = None if goals is None else _parse_goals(ctx, goals)
     ref = raw.get("reference_path")
     ref = None if ref is None else _points(ctx, ref, "reference_path")
+    if ref is not None and not ref:
+        raise ctx.err("reference_path", "empty list (at least the start point is expected)")
     extra = {k: v for k, v in raw.items() if k not in _ALL_EPISODE_KEYS}
     return VLNEpisode(
         episode_id=eid,  # type: ignore[arg-type]
@@ -374,7 +398,11 @@ def _check_split(split: str | None, file: str | Path | None, known: Iterable[str
         raise UnknownSplitError(f"unknown split {split!r}; known splits: {', '.join(known)}", file=file)
 
 
-def _parse_episodes(raw: Any, path: Path | None) -> tuple[list[VLNEpisode], dict | None]:
+def _goals_required(split: str | None, require_goals: bool | None) -> bool:
+    return split not in GOALLESS_SPLITS if require_goals is None else require_goals
+
+
+def _parse_episodes(raw: Any, path: Path | None, require_goals: bool) -> tuple[list[VLNEpisode], dict | None]:
     ctx = _Ctx(path)
     _dict(ctx, raw, "<top level>")
     unknown = set(raw) - {"episodes", "instruction_vocab"}
@@ -383,10 +411,12 @@ def _parse_episodes(raw: Any, path: Path | None) -> tuple[list[VLNEpisode], dict
     if "episodes" not in raw:
         raise ctx.err("episodes", "missing field")
     eps_raw = _list(ctx, raw["episodes"], "episodes")
+    if not eps_raw:
+        raise ctx.err("episodes", "empty list (a file holds at least one episode)")
     vocab = raw.get("instruction_vocab")
     if vocab is not None:
         _dict(ctx, vocab, "instruction_vocab")
-    episodes = [episode_from_json(e, file=path, index=i) for i, e in enumerate(eps_raw)]
+    episodes = [episode_from_json(e, file=path, index=i, require_goals=require_goals) for i, e in enumerate(eps_raw)]
     seen: set[str] = set()
     for e in episodes:
         k = str(e.episode_id)
@@ -396,7 +426,7 @@ def _parse_episodes(raw: Any, path: Path | None) -> tuple[list[VLNEpisode], dict
     return episodes, vocab
 
 
-def load_episodes(path: str | Path, *, split: str | None = None) -> EpisodeFile:
+def load_episodes(path: str | Path, *, split: str | None = None, require_goals: bool | None = None) -> EpisodeFile:
     """Read and validate an R2R-CE / RxR-CE episode file (``{split}.json.gz``).
 
     Args:
@@ -404,6 +434,8 @@ def load_episodes(path: str | Path, *, split: str | None = None) -> EpisodeFile:
 
     Keyword Args:
         split: the split the file holds, recorded in the result; must be a known split (:data:`KNOWN_SPLITS`).
+        require_goals: every episode must have ``goals``; default: yes unless ``split`` is one of
+            :data:`GOALLESS_SPLITS`.
 
     Returns:
         An :class:`EpisodeFile` with every episode (file order) and the ``instruction_vocab`` as stored.
@@ -411,22 +443,29 @@ def load_episodes(path: str | Path, *, split: str | None = None) -> EpisodeFile:
     Raises:
         FileNotFoundError: no such file.
         EpisodeFormatError: malformed/truncated gzip or JSON, missing field, wrong type, non-finite number,
-            non-unit quaternion, duplicate episode id; :class:`UnknownSplitError` for an unknown ``split``.
+            non-unit quaternion, duplicate episode id, no episodes, an empty scene id or instruction, missing or
+            empty goals, a negative goal radius, an empty reference path; :class:`UnknownSplitError` for an
+            unknown ``split``.
     """
     path = Path(path)
     _check_split(split, path)
-    episodes, vocab = _parse_episodes(_read_json(path), path)
+    episodes, vocab = _parse_episodes(_read_json(path), path, _goals_required(split, require_goals))
     log.debug("loaded %d episodes from %s", len(episodes), path)
     return EpisodeFile(episodes=episodes, instruction_vocab=vocab, path=path, split=split)
 
 
 def save_episodes(
-    path: str | Path, episodes: Iterable[VLNEpisode], instruction_vocab: Mapping[str, Any] | None = None
+    path: str | Path,
+    episodes: Iterable[VLNEpisode],
+    instruction_vocab: Mapping[str, Any] | None = None,
+    *,
+    require_goals: bool = True,
 ) -> Path:
     """Write episodes as an R2R-CE / RxR-CE file (``{"episodes": [...], "instruction_vocab": {...}}``).
 
     The output is validated with the reader's rules before anything is written (a NaN position, a non-unit
     quaternion or duplicate ids raise and leave no file). ``instruction_vocab=None`` omits the key (RxR-CE style).
+    ``require_goals=False`` writes a test-split style file (episodes without goals).
 
     Returns:
         The path written.
@@ -436,7 +475,7 @@ def save_episodes(
     obj: dict[str, Any] = {"episodes": [episode_to_json(e) for e in eps]}
     if instruction_vocab is not None:
         obj["instruction_vocab"] = dict(instruction_vocab)
-    _parse_episodes(obj, path)  # same validation as the reader
+    _parse_episodes(obj, path, require_goals)  # same validation as the reader
     _write_json(path, obj)
     return path
 
@@ -517,6 +556,7 @@ def load_split(
     role: str | None = None,
     dataset_dir: str = R2R_CE_DIRNAME,
     check_gt_coverage: bool = True,
+    require_goals: bool | None = None,
 ) -> EpisodeFile:
     """Load one split of the VLN-CE layout: ``<root>/<dataset_dir>/{split}/{split}[_{role}].json.gz`` (+ GT).
 
@@ -530,6 +570,7 @@ def load_split(
         dataset_dir: the dataset folder name, default ``R2R_VLNCE_v1-3_preprocessed``.
         check_gt_coverage: where a GT file exists, require its keys to equal the episode ids (ETP builds its eval
             set from the GT keys, spec §1.3).
+        require_goals: see :func:`load_episodes` (default: goals required outside :data:`GOALLESS_SPLITS`).
 
     Returns:
         An :class:`EpisodeFile` with ``split`` set and ``gt`` loaded from ``{stem}_gt.json.gz`` if that file exists
@@ -554,7 +595,7 @@ def load_split(
     path = base / split / f"{stem}.json.gz"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no episode file for split {split!r}; present: {', '.join(present) or 'none'}")
-    ef = load_episodes(path, split=split if split in _ALL_SPLITS else None)
+    ef = load_episodes(path, split=split if split in _ALL_SPLITS else None, require_goals=require_goals)
     ef.split = split
     gt_path = base / split / f"{stem}_gt.json.gz"
     if gt_path.is_file():
