@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from etp_rl.data.errors import EpisodeFormatError
+from etp_rl.data.vlnce_files import load_split
 from etp_rl.data.mp3d_connectivity import load_scan_graph
 from etp_rl.data.r2r_graph import (
     bert_tokenizer,
@@ -121,8 +122,9 @@ def test_bad_input_names_what_and_where(tmp_path, val_unseen):
         r2r_graph_episodes("test")
     (tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen").mkdir(parents=True)
     (tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen/val_unseen.json.gz").write_bytes(b"\x1f\x8bnot gzip")
-    with pytest.raises(EpisodeFormatError, match="may be corrupt"):
+    with pytest.raises(EpisodeFormatError, match="not a valid gzip file") as ei:
         r2r_ce_graph_episodes("val_unseen", tmp_path)
+    assert "val_unseen.json.gz" in str(ei.value)
 
 
 def test_ce_far_point_is_reported(tmp_path):
@@ -142,6 +144,76 @@ def test_ce_far_point_is_reported(tmp_path):
         r2r_ce_graph_episodes("val_unseen", tmp_path)
     eps, rep = r2r_ce_graph_episodes("val_unseen", tmp_path, on_error="skip")
     assert len(eps) == 4 and rep.n_skipped == 1
+
+
+def _ce_root(tmp_path, edit) -> tuple:
+    """A data root with the first 5 val_unseen R2R-CE episodes, ``edit(data)`` applied, and the real R2R / MP3D."""
+    src = ROOT / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen/val_unseen.json.gz"
+    with gzip.open(src, "rt") as fh:
+        data = json.load(fh)
+    data["episodes"] = data["episodes"][:5]
+    edit(data)
+    d = tmp_path / "r2r_ce/R2R_VLNCE_v1-3_preprocessed/val_unseen"
+    d.mkdir(parents=True)
+    with gzip.open(d / "val_unseen.json.gz", "wt") as fh:
+        json.dump(data, fh)  # writes NaN as the literal NaN, which JSON readers accept
+    (tmp_path / "r2r").symlink_to(ROOT / "r2r")
+    (tmp_path / "mp3d").symlink_to(ROOT / "mp3d")
+    return data, d / "val_unseen.json.gz"
+
+
+def _set_ep(i, key, value, sub=None):
+    def edit(data):
+        ep = data["episodes"][i]
+        if value is _DEL:
+            del ep[key]
+        elif sub is None:
+            ep[key] = value
+        else:
+            ep[key][sub[0]][sub[1]] = value
+    return edit
+
+
+_DEL = object()
+# (what, edit, index of the episode named (None: file level), field, text in the reason)
+CE_BAD = [
+    ("NaN reference point", _set_ep(3, "reference_path", math.nan, (1, 0)), 3, "reference_path[1][0]", "finite"),
+    ("zero quaternion", _set_ep(2, "start_rotation", [0.0, 0.0, 0.0, 0.0]), 2, "start_rotation", "unit quaternion"),
+    ("string rotation", _set_ep(1, "start_rotation", "0 0 0 1"), 1, "start_rotation", "expected a list"),
+    ("string in rotation", _set_ep(1, "start_rotation", [0.0, "0.7", 0.0, 0.7]), 1, "start_rotation[1]",
+     "expected a number"),
+    ("empty episodes", lambda d: d.__setitem__("episodes", []), None, "episodes", "empty list"),
+    ("missing goals", _set_ep(4, "goals", _DEL), 4, "goals", "missing"),
+    ("empty goals", _set_ep(4, "goals", []), 4, "goals", "empty"),
+    ("empty instruction", _set_ep(0, "instruction", {"instruction_text": ""}), 0, "instruction.instruction_text",
+     "empty"),
+]
+
+
+@pytest.mark.parametrize("what,edit,i,fld,text", CE_BAD, ids=[c[0] for c in CE_BAD])
+def test_ce_reader_is_the_validated_reader(tmp_path, what, edit, i, fld, text):
+    """The graph world raises the house world's error (same file, episode, field) for every malformed episode."""
+    data, f = _ce_root(tmp_path, edit)
+    eid = None if i is None else data["episodes"][i]["episode_id"]
+    for on_error in ("raise", "skip"):  # a malformed file is never skipped over
+        with pytest.raises(EpisodeFormatError, match=text) as ei:
+            r2r_ce_graph_episodes("val_unseen", tmp_path, on_error=on_error)
+        assert (ei.value.file, ei.value.episode_id, ei.value.field) == (str(f), eid, fld)
+    with pytest.raises(EpisodeFormatError) as house:
+        load_split(tmp_path / "r2r_ce", "val_unseen")
+    assert str(house.value) == str(ei.value)
+
+
+def test_ce_reader_result_unchanged_on_good_input(tmp_path):
+    _, _ = _ce_root(tmp_path, lambda d: None)
+    eps, rep = r2r_ce_graph_episodes("val_unseen", tmp_path)
+    ef = load_split(tmp_path / "r2r_ce", "val_unseen")
+    assert len(eps) == 5 and rep.n_skipped == 0
+    for g, e in zip(eps, ef.episodes):
+        assert (g.episode_id, g.trajectory_id, g.scan) == (e.episode_id, e.trajectory_id, e.scan)
+        assert g.instruction_text == e.instruction.instruction_text
+        assert g.start_yaw == yaw_from_quaternion(e.start_rotation)
+        assert g.ce_geodesic == e.info["geodesic_distance"]
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ from etp_rl.data.mp3d_connectivity import ScanGraph, load_scan_graph, scene_spli
 from etp_rl.data.r2r_graph import (
     GraphEpisode,
     MappingReport,
+    load_r2r_ce_split,
     r2r_ce_graph_episodes,
-    r2r_ce_path,
     r2r_graph_episodes,
 )
 from etp_rl.envs.contract import ObsDims
@@ -98,26 +98,23 @@ def load_graph_split(
     """Read a split as an ``EpisodeSet`` for the graph env, with its read/mapping report.
 
     ``source="r2r_ce"`` keeps the R2R-CE episode ids (so the val ``*_gt.json.gz`` locations are the nDTW
-    reference when ``use_gt``); ``"r2r"`` uses the discrete R2R file (one episode per instruction).
+    reference when ``use_gt``); ``"r2r"`` uses the discrete R2R file (one episode per instruction). Both are read
+    by the validated readers (``load_split`` checks that the GT keys are the episode ids).
     ``limit`` keeps the first episodes only (smoke tests).
     """
     graphs = {s: load_scan_graph(s, root) for s in scene_split(split, root)}
+    gt = None
     if source == "r2r_ce":
-        eps, rep = r2r_ce_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error)
+        ef = load_r2r_ce_split(split, root)
+        eps, rep = r2r_ce_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error,
+                                         episodes=ef)
+        gt = ef.gt if use_gt else None
     elif source == "r2r":
         eps, rep = r2r_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error)
     else:
         raise ValueError(f"source must be 'r2r_ce' or 'r2r', got {source!r}")
     if limit is not None:
         eps = eps[:limit]
-    gt = None
-    if use_gt and source == "r2r_ce" and r2r_ce_path(split, root, gt=True).is_file():
-        from etp_rl.data.vlnce_files import load_gt
-
-        gt = load_gt(r2r_ce_path(split, root, gt=True))
-        missing = [e.episode_id for e in eps if str(e.episode_id) not in gt]
-        if missing:
-            raise KeyError(f"{r2r_ce_path(split, root, gt=True)}: no GT for {len(missing)} episodes, e.g. {missing[:5]}")
     return graph_episode_set(eps, max_text_len=max_text_len, gt=gt, root=root), rep
 
 
