@@ -112,10 +112,11 @@ def test_consecutive_duplicates_removed() -> None:
 
 
 def test_collisions_known() -> None:
-    c = torch.tensor([[True, True, False, True, True], [False, True, True, True, True]])
-    # t = 0 and padding ignored
-    assert collisions(c, L(4, 2)).tolist() == [2.0, 1.0]
-    assert collisions(c, L(4, 2), normalize=True).tolist() == [0.5, 0.5]
+    # every collided step counts; the rate divides by the recorded positions (ETP)
+    assert collisions(L(2, 3), L(4, 2)).tolist() == [2.0, 3.0]
+    assert collisions(L(2, 3), L(4, 2), normalize=True).tolist() == [0.5, 1.5]
+    with pytest.raises(ValueError, match=r"\[B\]"):
+        collisions(torch.zeros(2, 4, dtype=torch.long), L(4, 2))
 
 
 def test_bad_inputs_raise() -> None:
@@ -137,7 +138,7 @@ def test_episode_metrics_known_and_euclidean_fallback() -> None:
     d = euclidean_dist_to_goal(p, goal)
     assert d.tolist() == [[5.0, 4.0, 3.0, 2.0, 1.0]]
     m = episode_metrics(p, L(5), goal=goal, ref=line([0, 5]), ref_lengths=L(2), forward_steps=L(24),
-                        collided=torch.tensor([[False, True, False, False, False]]), dtw="exact")
+                        collision_count=L(1), dtw="exact")
     assert m["distance_to_goal"].item() == 1.0 and m["success"].item() == 1.0 and m["path_length"].item() == 4.0
     assert m["spl"].item() == 1.0  # L* = D0 = 5 ≥ PL = 4
     assert m["gspl"].item() == 1.0  # L_ref = max(6, 5) = 6 ≥ 4
@@ -146,7 +147,7 @@ def test_episode_metrics_known_and_euclidean_fallback() -> None:
     assert m["sdtw"].item() == pytest.approx(m["ndtw"].item())
     assert m["collisions"].item() == 1.0 and m["collision_rate"].item() == pytest.approx(0.2)
     m2 = episode_metrics(p, L(5), dist_to_goal=d, ref=line([0, 5]), ref_lengths=L(2), forward_steps=L(24),
-                         collided=torch.tensor([[False, True, False, False, False]]), dtw="exact")
+                         collision_count=L(1), dtw="exact")
     assert {k: v.item() for k, v in m.items()} == {k: v.item() for k, v in m2.items()}
 
 
@@ -239,15 +240,15 @@ def test_exact_dtw_equals_dtw_python_and_fastdtw_is_an_upper_bound() -> None:
 def test_batching_equals_one_at_a_time() -> None:
     p, lp, r, lr = _random_batch(2)
     goal = p[torch.arange(p.shape[0]), lp - 1] + 1.0
-    coll = torch.rand(p.shape[:2], generator=torch.Generator().manual_seed(3)) < 0.3
-    kw = {"ref": r, "ref_lengths": lr, "forward_steps": lr * 2, "collided": coll}
+    coll = torch.randint(0, 5, lp.shape, generator=torch.Generator().manual_seed(3))
+    kw = {"ref": r, "ref_lengths": lr, "forward_steps": lr * 2, "collision_count": coll}
     for method in ("exact", "fastdtw"):
         batched = episode_metrics(p, lp, goal=goal, dtw=method, **kw)
         for b in range(p.shape[0]):
             n, m = int(lp[b]), int(lr[b])  # each episode alone, with its own (no) padding
             single = episode_metrics(p[b : b + 1, :n], lp[b : b + 1], goal=goal[b : b + 1], ref=r[b : b + 1, :m],
                                      ref_lengths=lr[b : b + 1], forward_steps=lr[b : b + 1] * 2,
-                                     collided=coll[b : b + 1, :n], dtw=method)
+                                     collision_count=coll[b : b + 1], dtw=method)
             for k, v in single.items():
                 assert batched[k][b].item() == pytest.approx(v.item(), rel=1e-12, abs=1e-12), (k, b)
     rb = rxr_reward(p, lp, euclidean_dist_to_goal(p, goal), r, lr, lr * 2)

@@ -243,13 +243,13 @@ def gspl(
     return spl(success, L, path_length)
 
 
-def collisions(collided: Tensor, lengths: Tensor, *, normalize: bool = False) -> Tensor:
+def collisions(count: Tensor, lengths: Tensor, *, normalize: bool = False) -> Tensor:
     """Collision count (habitat ``collisions.count``) or rate (ETP: count / number of recorded positions).
 
     Args:
-        collided: ``[B, T]`` bool, ``collided[b, t]`` = the step that produced position t collided (t = 0 and
-            padding are ignored).
-        lengths: ``[B]`` recorded positions.
+        count: ``[B]`` collided low-level steps, every one counted as Habitat's ``Collisions`` measure counts
+            them (``PathRecorder.collisions``): blocked steps in a row count once each, at the start too.
+        lengths: ``[B]`` recorded positions (the denominator of the rate).
 
     Keyword Args:
         normalize: False → count; True → count / lengths (ETPNav/ETP-R1, spec §4.2).
@@ -257,10 +257,11 @@ def collisions(collided: Tensor, lengths: Tensor, *, normalize: bool = False) ->
     Returns:
         ``[B]`` floats.
     """
-    lengths = _check_lengths(lengths, collided.shape[1])
-    mask = _valid(lengths, collided.shape[1])
-    mask[:, 0] = False
-    n = (collided.bool() & mask).sum(1).to(torch.get_default_dtype())
+    if count.dim() != 1 or count.shape != lengths.shape:
+        raise ValueError(f"count must be [B] like lengths {tuple(lengths.shape)}, got {tuple(count.shape)}")
+    if bool((count < 0).any()):
+        raise ValueError("collision counts must be >= 0")
+    n = count.to(torch.get_default_dtype())
     return n / lengths if normalize else n
 
 
@@ -414,7 +415,7 @@ def episode_metrics(
     ref_lengths: Tensor | None = None,
     shortest_path_length: Tensor | None = None,
     forward_steps: Tensor | None = None,
-    collided: Tensor | None = None,
+    collision_count: Tensor | None = None,
     called_stop: Tensor | None = None,
     success_distance: float = SUCCESS_DISTANCE,
     compare: Compare = "le",
@@ -433,7 +434,8 @@ def episode_metrics(
         ref, ref_lengths: ``[B, R, 3]``, ``[B]`` GT locations → ``ndtw``, ``sdtw``.
         shortest_path_length: ``[B]`` L for SPL; default ``dist_to_goal[:, 0]``.
         forward_steps: ``[B]`` GT forward steps → ``gspl``.
-        collided: ``[B, T]`` bool → ``collisions`` (count) and ``collision_rate`` (ETP).
+        collision_count: ``[B]`` collided steps (see :func:`collisions`) → ``collisions`` (count) and
+            ``collision_rate`` (ETP: count / recorded positions).
         called_stop: ``[B]`` bool, Habitat's STOP requirement for success (omit for ETP).
         success_distance, compare: see :func:`success`. ndtw_threshold: d_th of :func:`ndtw` (3.0 m; Habitat
             uses its SUCCESS_DISTANCE for both). dtw: see :func:`dtw_distance`.
@@ -477,9 +479,9 @@ def episode_metrics(
         out["sdtw"] = sdtw(s, n)
     if forward_steps is not None:
         out["gspl"] = gspl(s, pl, forward_steps, d0)
-    if collided is not None:
-        out["collisions"] = collisions(collided, lengths)
-        out["collision_rate"] = collisions(collided, lengths, normalize=True)
+    if collision_count is not None:
+        out["collisions"] = collisions(collision_count, lengths)
+        out["collision_rate"] = collisions(collision_count, lengths, normalize=True)
     return out
 
 

@@ -140,5 +140,40 @@ def test_rollout_auto_reset_and_truncation():
     assert (ro["next", "terminated"] | ro["next", "truncated"]).eq(ro["next", "done"]).all()
 
 
+class _StickySim(BoxSim):
+    """BoxSim whose agents are blocked on every other forward step (collided, no move), first step included."""
+
+    def reset(self, scene_ids, positions, yaws) -> None:
+        super().reset(scene_ids, positions, yaws)
+        self.blocked_next = torch.ones(self.batch_size, dtype=torch.bool)
+        self.collided_steps = torch.zeros(self.batch_size, dtype=torch.long)
+
+    def step(self, idx, actions):
+        fw = actions == 1  # MOVE_FORWARD
+        stuck = fw & self.blocked_next[idx]
+        before = self._pos[idx[stuck]].clone()
+        col = super().step(idx, actions) | stuck
+        self._pos[idx[stuck]] = before
+        self.blocked_next[idx[fw]] = ~self.blocked_next[idx[fw]]
+        self.collided_steps.index_add_(0, idx, col.long())
+        return col
+
+
+def test_collision_metric_counts_every_collided_step():
+    """The env's ``collisions`` metric is Habitat's count of collided low-level steps (blocked ones included)."""
+    sim = _StickySim(4)
+    env = make_env({"num_envs": 4, "max_text_len": 16, "schedule": "sequential", "back_algo": "control"}, sim=sim,
+                   episodes=box_episodes(4, min_dist=5), gt=None, tokenizer=simple_tokenizer, seed=0)
+    td = env.reset()
+    traj = env.rollout(env.max_steps + 1, random_policy(torch.Generator().manual_seed(0)), auto_reset=False,
+                       tensordict=td, break_when_all_done=True)
+    done = traj["next", "done"].squeeze(-1)
+    final = traj["next"][torch.arange(4), done.float().argmax(1)]["metrics"]
+    n = sim.collided_steps.float()
+    assert int((n > 0).sum()) >= 2  # some episodes walked (and bumped)
+    assert final["collisions"].tolist() == n.tolist()
+    assert env.recorder.collisions.tolist() == sim.collided_steps.tolist()
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from etp_rl.metrics import episode_metrics
 from etp_rl.nav.controller import LowLevelController, PathRecorder, turn_plan
 from etp_rl.nav.expert import Expert, SubgoalTracker
 from etp_rl.sim.base import TURN_LEFT, TURN_RIGHT, SimSettings
@@ -78,6 +79,34 @@ def test_subgoal_tracker_advances_monotonically():
     assert tr.update(sim, torch.arange(1)).tolist() == [[8.0, 0, -1]] and tr.progress.tolist() == [5]
 
 
+def test_collisions_count_every_collided_step_as_habitat():
+    """Habitat's ``Collisions`` measure adds 1 per step with ``previous_step_collided``: blocked steps in a row
+    count once each, also at the start position, and a step that slides to the wall counts too."""
+    s = SimSettings(image_size=16)  # sliding on
+    r = s.agent_radius_m
+    sim = BoxSim(2, s)
+    start = torch.tensor([[5.0, 0, -r], [5.0, 0, -r - 0.3]])  # at the z = 0 wall / 0.3 m before it
+    sim.reset(["box_10_8"] * 2, start, torch.full((2,), math.pi))  # facing +z, the wall
+    rec = PathRecorder(2)
+    rec.reset(torch.arange(2), sim.positions)
+    LowLevelController(sim, rec).single_step_control(torch.arange(2), start + torch.tensor([0.0, 0, 1.0]))
+    # row 0: 4 blocked steps at the start; row 1: a free step, a step sliding 5 cm to the wall, 2 blocked steps
+    assert rec.lengths.tolist() == [1, 3]
+    assert rec.collisions.tolist() == [4, 3]
+    m = episode_metrics(rec.path, rec.lengths, goal=start, collision_count=rec.collisions)
+    assert m["collisions"].tolist() == [4.0, 3.0] and m["collision_rate"].tolist() == [4.0, 1.0]
+    rec.reset(torch.tensor([0]), sim.positions[:1])
+    assert rec.collisions.tolist() == [0, 3]  # reset zeroes the agents it starts again only
+    # sliding off, no tryout: the agent stays put and each of the 4 blocked steps counts
+    s2 = SimSettings(image_size=16, allow_sliding=False)
+    sim2 = BoxSim(1, s2)
+    sim2.reset(["box_10_8"], start[:1], torch.full((1,), math.pi))
+    rec2 = PathRecorder(1)
+    rec2.reset(torch.arange(1), sim2.positions)
+    LowLevelController(sim2, rec2, tryout=False).single_step_control(torch.arange(1), start[:1] + torch.tensor([0.0, 0, 1.0]))
+    assert rec2.collisions.tolist() == [4] and rec2.lengths.tolist() == [1]
+
+
 def test_record_segments_equals_point_by_point_records():
     """Batched segment recording == one record() per point (zero-length segments, tiny steps, path overflow)."""
     g = torch.Generator().manual_seed(0)
@@ -98,7 +127,7 @@ def test_record_segments_equals_point_by_point_records():
             act = n >= s
             t = (s / n[act].float()).clamp(max=1.0)[:, None]
             recs[1].record(idx[act], a[act] + t * (b[act] - a[act]))
-        for k in ("path", "lengths", "overflowed", "collided"):
+        for k in ("path", "lengths", "overflowed", "collided", "collisions"):
             assert torch.equal(getattr(recs[0], k), getattr(recs[1], k)), k
     assert int(recs[0].overflowed.sum()) > 0
 

@@ -497,7 +497,7 @@ class TopoNavEnv(EnvBase):
         shortest = torch.where(torch.isnan(shortest), dist[:, 0], shortest)
         ref, ref_len = E.ref[ep], E.ref_len[ep]
         out = M.episode_metrics(path, lengths, dist_to_goal=dist, ref=ref, ref_lengths=ref_len,
-                                shortest_path_length=shortest, collided=rec.collided[idx, :T],
+                                shortest_path_length=shortest, collision_count=rec.collisions[idx],
                                 success_distance=self.success_distance)
         if self.reward_name == "r2r":
             r = M.r2r_reward(path, lengths, dist, **self.reward_kwargs)

@@ -23,15 +23,19 @@ __all__ = ["PathRecorder", "LowLevelController", "turn_plan"]
 
 
 class PathRecorder:
-    """Per-agent low-level positions ``path`` [B,T,3] with ``lengths`` [B] and ``collided`` [B,T].
+    """Per-agent low-level positions ``path`` [B,T,3] with ``lengths`` [B], ``collided`` [B,T], ``collisions`` [B].
 
     A position is appended only when it differs from the last one (spec §4). When a path is full the last slot
     is overwritten (``overflowed`` counts it), so metrics still see the final position.
+    ``collisions`` counts every collided low-level step, as Habitat's ``Collisions`` measure does (one per step
+    with ``previous_step_collided``): a step that slides along a wall, and each of several blocked steps in a row,
+    at the start position too. ``collided[b, t]`` only flags the positions where a collided step ended.
     """
 
     def __init__(self, batch_size: int, max_len: int = 512) -> None:
         self.path = torch.zeros(batch_size, max_len, 3)
         self.collided = torch.zeros(batch_size, max_len, dtype=torch.bool)
+        self.collisions = torch.zeros(batch_size, dtype=torch.long)
         self.lengths = torch.zeros(batch_size, dtype=torch.long)
         self.overflowed = torch.zeros(batch_size, dtype=torch.long)
         self.max_len = max_len
@@ -40,15 +44,18 @@ class PathRecorder:
         """Start the paths of agents ``idx`` [K] at ``pos`` [K,3]."""
         self.path[idx] = 0
         self.collided[idx] = False
+        self.collisions[idx] = 0
         self.path[idx, 0] = pos
         self.lengths[idx] = 1
         self.overflowed[idx] = 0
 
     def record(self, idx: torch.Tensor, pos: torch.Tensor, collided: torch.Tensor | None = None) -> None:
-        """Append ``pos`` [K,3] for agents ``idx`` where it moved by more than 1 mm."""
+        """Append ``pos`` [K,3] for agents ``idx`` where it moved by more than 1 mm; ``collided`` [K]: the step
+        that led there collided (counted in ``collisions`` whether or not the agent moved)."""
         last = self.path[idx, self.lengths[idx] - 1]
         moved = (pos - last).norm(dim=-1) > 1e-3
         if collided is not None:
+            self.collisions.index_add_(0, idx, collided.long())
             col = collided & ~moved
             if bool(col.any()):
                 self.collided[idx[col], self.lengths[idx[col]] - 1] = True
