@@ -19,7 +19,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from etp_rl.envs import WORLDS, env_config, make_env  # noqa: E402
+from etp_rl.envs import env_config, make_env  # noqa: E402
 from etp_rl.envs import CURRENT_NODE  # noqa: E402
 from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, GHOST_OBS, POS_FTS, RGB_FEATS  # noqa: E402
 
@@ -75,9 +75,8 @@ def mean(rs, k):
 def cmd_policies(a) -> None:
     rows = {}
     for name in a.policies:
-        cfg = env_config({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo})
-        sim, eps, gt = WORLDS[cfg.name](cfg, cfg.num_envs, cfg.split)
-        env = make_env(cfg, sim=sim, episodes=eps[: a.max_episodes] if a.max_episodes > 0 else eps, gt=gt)
+        env = make_env({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo},
+                       max_episodes=a.max_episodes)
         t = time.perf_counter()
         rs = play_split(env, policy_fn(name))
         dt = time.perf_counter() - t

@@ -18,7 +18,7 @@ import sys
 
 import torch
 
-from etp_rl.envs import WORLDS, env_config, make_env
+from etp_rl.envs import make_env
 from etp_rl.envs.contract import ACTION_MASK
 
 # name -> (env config overrides, B, steps, number of episodes from val_unseen)
@@ -52,9 +52,7 @@ def _reduce(t: torch.Tensor) -> tuple | str:
 
 def make_case_env(name: str):
     over, B, steps, n_eps = CASES[name]
-    c = env_config({"split": "val_unseen", "num_envs": B, "schedule": "shuffle", **over})
-    sim, eps, gt = WORLDS["house"](c, B, "val_unseen")
-    env = make_env(c, sim=sim, episodes=list(eps)[:n_eps], gt=gt, seed=0)
+    env = make_env({"split": "val_unseen", "num_envs": B, "schedule": "shuffle", **over}, max_episodes=n_eps, seed=0)
     return env, steps
 
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-from etp_rl.envs import WORLDS, env_config, make_env
+from etp_rl.envs import make_env
 from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION
 from etp_rl.paths import envs_root
 
@@ -17,9 +17,7 @@ N = 8
 
 
 def _env(B=8, **kw):
-    c = env_config({"split": "val_unseen", "num_envs": B, "schedule": "sequential", **kw})
-    sim, eps, gt = WORLDS["house"](c, B, "val_unseen")
-    return make_env(c, sim=sim, episodes=eps[:N], gt=gt)
+    return make_env({"split": "val_unseen", "num_envs": B, "schedule": "sequential", **kw}, max_episodes=N)
 
 
 def _play(env, policy):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from etp_rl.envs import WORLDS, env_config, make_env
+from etp_rl.envs import make_env
 from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION
 from etp_rl.paths import envs_root
 
@@ -14,10 +14,9 @@ pytestmark = pytest.mark.skipif(not (envs_root() / "house_default" / "r2r" / "va
 
 
 def _rollout(renderer: str, B: int = 4, steps: int = 6) -> list:
-    c = env_config({"split": "val_unseen", "num_envs": B, "schedule": "sequential", "sim": {"renderer": renderer}})
-    sim, eps, gt = WORLDS["house"](c, B, "val_unseen")
-    assert sim.renderer == renderer
-    env = make_env(c, sim=sim, episodes=eps[:B], gt=gt)
+    env = make_env({"split": "val_unseen", "num_envs": B, "schedule": "sequential", "sim": {"renderer": renderer}},
+                   max_episodes=B)
+    assert env.sim.renderer == renderer
     gen = torch.Generator().manual_seed(0)
     td, outs = env.reset(), []
     for _ in range(steps):

@@ -12,19 +12,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "envs"))
 from _box_sim import BoxSim, box_episodes  # noqa: E402
 
 import etp_rl.config  # noqa: E402,F401
-from etp_rl.envs import factory  # noqa: E402
+from etp_rl.data.vlnce_files import EpisodeFile  # noqa: E402
+from etp_rl.envs import EpisodeSet, factory  # noqa: E402
+from etp_rl.envs.world import WorldParts, WorldSpec  # noqa: E402
 from etp_rl.sim.base import SimSettings  # noqa: E402
 
 SPLIT_SIZES = {"train": 40, "val_seen": 8, "val_unseen": 8}
 SPLIT_SEEDS = {"train": 0, "val_seen": 1, "val_unseen": 2}
 
 
-def _box_world(c, batch_size, split):
-    return (BoxSim(batch_size, SimSettings(image_size=24)),
-            box_episodes(SPLIT_SIZES[split], seed=SPLIT_SEEDS[split]), None)
+def _box_load(c, split):
+    return EpisodeFile(episodes=box_episodes(SPLIT_SIZES[split], seed=SPLIT_SEEDS[split]))
 
 
-factory.WORLDS["box"] = _box_world
+def _box_build(c, split, index, tokenizer):
+    return WorldParts(BoxSim(c.num_envs, SimSettings(image_size=24)),
+                      EpisodeSet.build([split.episodes[i] for i in index], max_text_len=c.max_text_len, gt=split.gt,
+                                       tokenizer=tokenizer))
+
+
+factory.WORLDS["box"] = WorldSpec(_box_load, _box_build)
 
 
 def box_cfg(stage: str, run_dir: Path, *overrides: str):

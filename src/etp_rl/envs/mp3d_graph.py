@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -29,15 +30,18 @@ from etp_rl.data.r2r_graph import (
     r2r_ce_graph_episodes,
     r2r_graph_episodes,
 )
+from etp_rl.envs.config import EnvConfig
 from etp_rl.envs.contract import ObsDims
 from etp_rl.envs.episodes import EpisodeSet, default_tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
+from etp_rl.envs.world import WorldParts
 from etp_rl.nav.graph_controller import GraphController
 from etp_rl.nav.graph_oracle import GraphOracleWaypoints
 from etp_rl.perception.graph_features import GraphViewFeaturizer
 from etp_rl.sim.mp3d import MP3DGraphSim
 
-__all__ = ["densify", "graph_episode_set", "load_graph_split", "make_r2r_graph_env", "make_r2r_graph_env_from_config"]
+__all__ = ["densify", "graph_episode_set", "graph_world", "graph_world_parts", "load_graph_split",
+           "load_graph_world_split", "make_r2r_graph_env"]
 
 logger = logging.getLogger(__name__)
 
@@ -118,6 +122,51 @@ def load_graph_split(
     return graph_episode_set(eps, max_text_len=max_text_len, gt=gt, root=root), rep
 
 
+def graph_world_parts(
+    episodes: EpisodeSet,
+    batch_size: int,
+    *,
+    root: str | Path | None = None,
+    feature_file: str | Path | None = None,
+    rgb_dim: int = 8,
+    max_candidates: int | None = None,
+    waypoint_noise_m: float = 0.0,
+    waypoint_dropout: float = 0.0,
+) -> WorldParts:
+    """The graph world's parts for ``episodes``: ``MP3DGraphSim`` over their scans, the view featuriser, the oracle
+    waypoints and the edge-walking controller (moves on a graph walk edges; TopoNavEnv's default controller issues
+    0.25 m FORWARD / 15° TURN actions)."""
+    scans = sorted({s.rsplit("/", 1)[-1].removesuffix(".glb") for s in episodes.scene_ids})
+    return WorldParts(
+        sim=MP3DGraphSim(batch_size, scans=scans, root=root), episodes=episodes,
+        featurizer=GraphViewFeaturizer(feature_file, rgb_dim=rgb_dim),
+        waypoint_predictor=GraphOracleWaypoints(max_candidates=max_candidates, noise_m=waypoint_noise_m,
+                                                dropout=waypoint_dropout),
+        controller_factory=GraphController,
+    )
+
+
+def load_graph_world_split(cfg: EnvConfig, split: str) -> EpisodeSet:
+    """The ``env.graph`` split (``source``, ``limit``) as an ``EpisodeSet`` (``WORLDS["r2r_graph"].load``)."""
+    eset, report = load_graph_split(split, source=cfg.graph.source, max_text_len=cfg.max_text_len,
+                                    limit=cfg.graph.limit)
+    logger.info("r2r_graph %s: %s", split, report.summary())
+    return eset
+
+
+def graph_world(cfg: EnvConfig, split: EpisodeSet, index: Sequence[int]) -> WorldParts:
+    """The parts that play ``split.episodes[index]`` (``WORLDS["r2r_graph"].build``)."""
+    if not isinstance(split, EpisodeSet):
+        raise ValueError("env.name=r2r_graph plays the R2R episodes of its data root; replacement episode records "
+                         "(episodes=) are not supported on this world")
+    index = list(index)
+    episodes = split if index == list(range(len(split))) else split.subset(index)
+    g = cfg.graph
+    return graph_world_parts(episodes, cfg.num_envs, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
+                             max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m,
+                             waypoint_dropout=g.waypoint_dropout)
+
+
 def make_r2r_graph_env(
     split: str = "val_unseen",
     batch_size: int = 8,
@@ -135,7 +184,8 @@ def make_r2r_graph_env(
     limit: int | None = None,
     **env_kwargs,
 ) -> TopoNavEnv:
-    """``TopoNavEnv`` over ``MP3DGraphSim`` for an R2R split (train / val_seen / val_unseen).
+    """``TopoNavEnv`` over ``MP3DGraphSim`` for an R2R split (train / val_seen / val_unseen), without a config
+    (``make_env({"name": "r2r_graph", ...})`` is the config route).
 
     The graph world has more candidates per step than the heatmap predictor (up to 13 neighbours), so the
     default ``dims`` hold 64 ghosts. Extra keyword arguments go to :class:`TopoNavEnv` (``schedule``,
@@ -146,34 +196,8 @@ def make_r2r_graph_env(
     if episodes is None:
         episodes, rep = load_graph_split(split, source=source, root=root, max_text_len=dims.max_text_len, limit=limit)
         logger.info("r2r_graph %s: %s", split, rep.summary())
-    scans = sorted({s.rsplit("/", 1)[-1].removesuffix(".glb") for s in episodes.scene_ids})
-    sim = MP3DGraphSim(batch_size, scans=scans, root=root)
-    feat = GraphViewFeaturizer(feature_file, rgb_dim=rgb_dim)
-    pred = GraphOracleWaypoints(max_candidates=max_candidates, noise_m=waypoint_noise_m, dropout=waypoint_dropout)
-    # moves on a graph walk edges (TopoNavEnv's default controller issues 0.25 m FORWARD / 15° TURN actions)
-    return TopoNavEnv(sim, episodes, feat, pred, dims=dims, max_steps=max_steps, controller_factory=GraphController,
-                      **env_kwargs)
-
-
-
-def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None,
-                                   episodes: EpisodeSet | None = None) -> TopoNavEnv:
-    """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here).
-
-    ``episodes`` replaces the split's episodes (e.g. a subset from :func:`subset_episode_set`)."""
-    from etp_rl.nav.expert import Expert
-
-    g, r = cfg.graph, cfg.reward
-    dims = ObsDims(max_text_len=cfg.max_text_len, max_visited=cfg.max_visited, max_ghosts=cfg.max_ghosts,
-                   max_ghost_obs=cfg.max_ghost_obs)
-    rkw = ({"success_distance": r.success_distance, "dist_scale": r.dist_scale,
-            "dist_clip": tuple(r.dist_clip) if r.dist_clip is not None else None} if r.name in ("r2r", "rxr") else {})
-    return make_r2r_graph_env(
-        cfg.split, cfg.num_envs, source=g.source, episodes=episodes, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
-        max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m, waypoint_dropout=g.waypoint_dropout,
-        dims=dims, max_steps=cfg.max_steps, limit=g.limit, schedule=cfg.schedule, group_size=cfg.group_size,
-        worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed, back_algo=cfg.back_algo,
-        waypoint_aug=cfg.waypoint_aug, stop_rule=cfg.stop_rule,
-        expert=Expert(cfg.expert.mode, cfg.expert.stop_radius_m, cfg.expert.expert_cost), reward=r.name,
-        reward_kwargs=rkw, success_distance=cfg.success_distance, max_path_len=cfg.max_path_len,
-    )
+    p = graph_world_parts(episodes, batch_size, root=root, feature_file=feature_file, rgb_dim=rgb_dim,
+                          max_candidates=max_candidates, waypoint_noise_m=waypoint_noise_m,
+                          waypoint_dropout=waypoint_dropout)
+    return TopoNavEnv(p.sim, p.episodes, p.featurizer, p.waypoint_predictor, dims=dims, max_steps=max_steps,
+                      controller_factory=p.controller_factory, **env_kwargs)

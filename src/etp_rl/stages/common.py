@@ -5,7 +5,6 @@ Kept here (not in each stage) so each stage file reads top to bottom as one loop
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -20,7 +19,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from etp_rl.envs import METRIC_KEYS, TopoNavEnv
-from etp_rl.envs.factory import WORLDS, env_config, make_env
+from etp_rl.envs.factory import env_config, make_env
+from etp_rl.envs.selection import subset_of
 from etp_rl.models import ETPPlanner, make_planner
 from etp_rl.runtime import load_checkpoint, seed_everything
 from etp_rl.runtime.distributed import init_distributed
@@ -79,19 +79,6 @@ def start_run(cfg: DictConfig) -> RunContext:
     return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world)
 
 
-def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:
-    """The paper's 90/10 split of the training episodes, by trajectory (all instructions of a path together).
-
-    ``subset``: ``"all"``, ``"sft"`` (buckets ``rft_buckets..9``: 90 %) or ``"rft"`` (the other 10 %).
-    """
-    if subset == "all":
-        return True
-    if subset not in ("sft", "rft"):
-        raise ValueError(f"train_subset must be 'all', 'sft' or 'rft', got {subset!r}")
-    bucket = int(hashlib.sha1(str(trajectory_id).encode()).hexdigest(), 16) % num_buckets
-    return (bucket < rft_buckets) == (subset == "rft")
-
-
 def build_env(
     cfg: DictConfig, *, split: str, num_envs: int, subset: str = "all", seed: int = 0,
     episode_filter: Callable[[Any], bool] | None = None, max_episodes: int = -1, worker_id: int = 0,
@@ -99,43 +86,11 @@ def build_env(
 ) -> TopoNavEnv:
     """``make_env(cfg.env)`` on ``split`` with ``num_envs`` slots; ``subset`` picks the 90/10 part of train.
 
-    ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses).
+    ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses; no GT).
     """
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
-    if c.name == "r2r_graph":  # real R2R on the MP3D graphs: episodes come tensorised from the graph loader
-        return _build_graph_env(c, subset=subset, seed=seed, episode_filter=episode_filter,
-                                max_episodes=max_episodes, worker_id=worker_id, num_workers=num_workers)
-    if c.name not in WORLDS:
-        raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")
-    sim, world_episodes, gt = WORLDS[c.name](c, num_envs, split)
-    if episodes is not None:
-        episodes, gt = episodes, None
-    else:
-        episodes = world_episodes
-    eps = [e for e in episodes if subset_of(e.trajectory_id, subset)]
-    if episode_filter is not None:
-        eps = [e for e in eps if episode_filter(e)]
-    if max_episodes > 0:
-        eps = eps[:max_episodes]
-    if not eps:
-        raise ValueError(f"no episodes left in split {split!r} after subset={subset!r}")
-    return make_env(c, sim=sim, episodes=eps, gt=gt, seed=seed, worker_id=worker_id, num_workers=num_workers)
-
-
-def _build_graph_env(c: Any, *, subset: str, seed: int, episode_filter, max_episodes: int, worker_id: int,
-                     num_workers: int) -> TopoNavEnv:
-    from etp_rl.envs.mp3d_graph import load_graph_split, make_r2r_graph_env_from_config  # noqa: PLC0415
-
-    eset, report = load_graph_split(c.split, source=c.graph.source, max_text_len=c.max_text_len, limit=c.graph.limit)
-    log.info("r2r_graph %s: %s", c.split, report.summary())
-    keep = [i for i, e in enumerate(eset.episodes) if subset_of(e.trajectory_id, subset)
-            and (episode_filter is None or episode_filter(e))]
-    if max_episodes > 0:
-        keep = keep[:max_episodes]
-    if not keep:
-        raise ValueError(f"no episodes left in r2r_graph split {c.split!r} after subset={subset!r}")
-    return make_r2r_graph_env_from_config(c, worker_id=worker_id, num_workers=num_workers, seed=seed,
-                                          episodes=eset.subset(keep))
+    return make_env(c, episodes=episodes, seed=seed, worker_id=worker_id, num_workers=num_workers, subset=subset,
+                    episode_filter=episode_filter, max_episodes=max_episodes)
 
 
 def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
