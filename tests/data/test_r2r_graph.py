@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from etp_rl.data.errors import EpisodeFormatError
-from etp_rl.data.vlnce_files import load_split
 from etp_rl.data.mp3d_connectivity import load_scan_graph
 from etp_rl.data.r2r_graph import (
     bert_tokenizer,
@@ -19,6 +18,7 @@ from etp_rl.data.r2r_graph import (
     tokenize,
     yaw_from_quaternion,
 )
+from etp_rl.data.vlnce_files import load_split
 from etp_rl.paths import data_root
 
 ROOT = data_root()

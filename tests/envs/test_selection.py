@@ -121,6 +121,6 @@ def test_graph_env_plays_the_selection(graph_split):
     ref = graph_split.subset(keep)
     assert env.episodes.ref.equal(ref.ref) and env.episodes.start_yaw.equal(ref.start_yaw)
     assert list(env.sim.scans) == sorted({e.scan for e in ref.episodes})  # the sim holds the selection's scans
-    with pytest.raises(ValueError, match="replacement episode records"):
+    with pytest.raises(TypeError, match="replacement episode records"):
         make_env({"name": "r2r_graph", "split": "val_unseen", "num_envs": 2, "graph": {"limit": 5}},
                  episodes=list(graph_split.episodes[:3]))

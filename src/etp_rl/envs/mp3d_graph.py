@@ -157,7 +157,7 @@ def load_graph_world_split(cfg: EnvConfig, split: str) -> EpisodeSet:
 def graph_world(cfg: EnvConfig, split: EpisodeSet, index: Sequence[int]) -> WorldParts:
     """The parts that play ``split.episodes[index]`` (``WORLDS["r2r_graph"].build``)."""
     if not isinstance(split, EpisodeSet):
-        raise ValueError("env.name=r2r_graph plays the R2R episodes of its data root; replacement episode records "
+        raise TypeError("env.name=r2r_graph plays the R2R episodes of its data root; replacement episode records "
                          "(episodes=) are not supported on this world")
     index = list(index)
     episodes = split if index == list(range(len(split))) else split.subset(index)
