@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -25,19 +26,22 @@ from etp_rl.data.mp3d_connectivity import ScanGraph, load_scan_graph, scene_spli
 from etp_rl.data.r2r_graph import (
     GraphEpisode,
     MappingReport,
+    load_r2r_ce_split,
     r2r_ce_graph_episodes,
-    r2r_ce_path,
     r2r_graph_episodes,
 )
+from etp_rl.envs.config import EnvConfig
 from etp_rl.envs.contract import ObsDims
 from etp_rl.envs.episodes import EpisodeSet, default_tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
+from etp_rl.envs.world import WorldParts
 from etp_rl.nav.graph_controller import GraphController
 from etp_rl.nav.graph_oracle import GraphOracleWaypoints
 from etp_rl.perception.graph_features import GraphViewFeaturizer
 from etp_rl.sim.mp3d import MP3DGraphSim
 
-__all__ = ["densify", "graph_episode_set", "load_graph_split", "make_r2r_graph_env", "make_r2r_graph_env_from_config"]
+__all__ = ["densify", "graph_episode_set", "graph_world", "graph_world_parts", "load_graph_split",
+           "load_graph_world_split", "make_r2r_graph_env"]
 
 logger = logging.getLogger(__name__)
 
@@ -98,27 +102,69 @@ def load_graph_split(
     """Read a split as an ``EpisodeSet`` for the graph env, with its read/mapping report.
 
     ``source="r2r_ce"`` keeps the R2R-CE episode ids (so the val ``*_gt.json.gz`` locations are the nDTW
-    reference when ``use_gt``); ``"r2r"`` uses the discrete R2R file (one episode per instruction).
+    reference when ``use_gt``); ``"r2r"`` uses the discrete R2R file (one episode per instruction). Both are read
+    by the validated readers (``load_split`` checks that the GT keys are the episode ids).
     ``limit`` keeps the first episodes only (smoke tests).
     """
     graphs = {s: load_scan_graph(s, root) for s in scene_split(split, root)}
+    gt = None
     if source == "r2r_ce":
-        eps, rep = r2r_ce_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error)
+        ef = load_r2r_ce_split(split, root)
+        eps, rep = r2r_ce_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error,
+                                         episodes=ef)
+        gt = ef.gt if use_gt else None
     elif source == "r2r":
         eps, rep = r2r_graph_episodes(split, root, max_len=max_text_len, graphs=graphs, on_error=on_error)
     else:
         raise ValueError(f"source must be 'r2r_ce' or 'r2r', got {source!r}")
     if limit is not None:
         eps = eps[:limit]
-    gt = None
-    if use_gt and source == "r2r_ce" and r2r_ce_path(split, root, gt=True).is_file():
-        from etp_rl.data.vlnce_files import load_gt
-
-        gt = load_gt(r2r_ce_path(split, root, gt=True))
-        missing = [e.episode_id for e in eps if str(e.episode_id) not in gt]
-        if missing:
-            raise KeyError(f"{r2r_ce_path(split, root, gt=True)}: no GT for {len(missing)} episodes, e.g. {missing[:5]}")
     return graph_episode_set(eps, max_text_len=max_text_len, gt=gt, root=root), rep
+
+
+def graph_world_parts(
+    episodes: EpisodeSet,
+    batch_size: int,
+    *,
+    root: str | Path | None = None,
+    feature_file: str | Path | None = None,
+    rgb_dim: int = 8,
+    max_candidates: int | None = None,
+    waypoint_noise_m: float = 0.0,
+    waypoint_dropout: float = 0.0,
+) -> WorldParts:
+    """The graph world's parts for ``episodes``: ``MP3DGraphSim`` over their scans, the view featuriser, the oracle
+    waypoints and the edge-walking controller (moves on a graph walk edges; TopoNavEnv's default controller issues
+    0.25 m FORWARD / 15° TURN actions)."""
+    scans = sorted({s.rsplit("/", 1)[-1].removesuffix(".glb") for s in episodes.scene_ids})
+    return WorldParts(
+        sim=MP3DGraphSim(batch_size, scans=scans, root=root), episodes=episodes,
+        featurizer=GraphViewFeaturizer(feature_file, rgb_dim=rgb_dim),
+        waypoint_predictor=GraphOracleWaypoints(max_candidates=max_candidates, noise_m=waypoint_noise_m,
+                                                dropout=waypoint_dropout),
+        controller_factory=GraphController,
+    )
+
+
+def load_graph_world_split(cfg: EnvConfig, split: str) -> EpisodeSet:
+    """The ``env.graph`` split (``source``, ``limit``) as an ``EpisodeSet`` (``WORLDS["r2r_graph"].load``)."""
+    eset, report = load_graph_split(split, source=cfg.graph.source, max_text_len=cfg.max_text_len,
+                                    limit=cfg.graph.limit)
+    logger.info("r2r_graph %s: %s", split, report.summary())
+    return eset
+
+
+def graph_world(cfg: EnvConfig, split: EpisodeSet, index: Sequence[int]) -> WorldParts:
+    """The parts that play ``split.episodes[index]`` (``WORLDS["r2r_graph"].build``)."""
+    if not isinstance(split, EpisodeSet):
+        raise TypeError("env.name=r2r_graph plays the R2R episodes of its data root; replacement episode records "
+                         "(episodes=) are not supported on this world")
+    index = list(index)
+    episodes = split if index == list(range(len(split))) else split.subset(index)
+    g = cfg.graph
+    return graph_world_parts(episodes, cfg.num_envs, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
+                             max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m,
+                             waypoint_dropout=g.waypoint_dropout)
 
 
 def make_r2r_graph_env(
@@ -138,7 +184,8 @@ def make_r2r_graph_env(
     limit: int | None = None,
     **env_kwargs,
 ) -> TopoNavEnv:
-    """``TopoNavEnv`` over ``MP3DGraphSim`` for an R2R split (train / val_seen / val_unseen).
+    """``TopoNavEnv`` over ``MP3DGraphSim`` for an R2R split (train / val_seen / val_unseen), without a config
+    (``make_env({"name": "r2r_graph", ...})`` is the config route).
 
     The graph world has more candidates per step than the heatmap predictor (up to 13 neighbours), so the
     default ``dims`` hold 64 ghosts. Extra keyword arguments go to :class:`TopoNavEnv` (``schedule``,
@@ -149,34 +196,8 @@ def make_r2r_graph_env(
     if episodes is None:
         episodes, rep = load_graph_split(split, source=source, root=root, max_text_len=dims.max_text_len, limit=limit)
         logger.info("r2r_graph %s: %s", split, rep.summary())
-    scans = sorted({s.rsplit("/", 1)[-1].removesuffix(".glb") for s in episodes.scene_ids})
-    sim = MP3DGraphSim(batch_size, scans=scans, root=root)
-    feat = GraphViewFeaturizer(feature_file, rgb_dim=rgb_dim)
-    pred = GraphOracleWaypoints(max_candidates=max_candidates, noise_m=waypoint_noise_m, dropout=waypoint_dropout)
-    # moves on a graph walk edges (TopoNavEnv's default controller issues 0.25 m FORWARD / 15° TURN actions)
-    return TopoNavEnv(sim, episodes, feat, pred, dims=dims, max_steps=max_steps, controller_factory=GraphController,
-                      **env_kwargs)
-
-
-
-def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int = 1, seed: int | None = None,
-                                   episodes: EpisodeSet | None = None) -> TopoNavEnv:
-    """``make_r2r_graph_env`` from an ``EnvConfig`` (``env=r2r_graph``; ``make_env`` dispatches here).
-
-    ``episodes`` replaces the split's episodes (e.g. a subset from :func:`subset_episode_set`)."""
-    from etp_rl.nav.expert import Expert
-
-    g, r = cfg.graph, cfg.reward
-    dims = ObsDims(max_text_len=cfg.max_text_len, max_visited=cfg.max_visited, max_ghosts=cfg.max_ghosts,
-                   max_ghost_obs=cfg.max_ghost_obs)
-    rkw = ({"success_distance": r.success_distance, "dist_scale": r.dist_scale,
-            "dist_clip": tuple(r.dist_clip) if r.dist_clip is not None else None} if r.name in ("r2r", "rxr") else {})
-    return make_r2r_graph_env(
-        cfg.split, cfg.num_envs, source=g.source, episodes=episodes, feature_file=g.feature_file, rgb_dim=g.rgb_dim,
-        max_candidates=g.max_candidates, waypoint_noise_m=g.waypoint_noise_m, waypoint_dropout=g.waypoint_dropout,
-        dims=dims, max_steps=cfg.max_steps, limit=g.limit, schedule=cfg.schedule, group_size=cfg.group_size,
-        worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed, back_algo=cfg.back_algo,
-        waypoint_aug=cfg.waypoint_aug, stop_rule=cfg.stop_rule,
-        expert=Expert(cfg.expert.mode, cfg.expert.stop_radius_m, cfg.expert.expert_cost), reward=r.name,
-        reward_kwargs=rkw, success_distance=cfg.success_distance, max_path_len=cfg.max_path_len,
-    )
+    p = graph_world_parts(episodes, batch_size, root=root, feature_file=feature_file, rgb_dim=rgb_dim,
+                          max_candidates=max_candidates, waypoint_noise_m=waypoint_noise_m,
+                          waypoint_dropout=waypoint_dropout)
+    return TopoNavEnv(p.sim, p.episodes, p.featurizer, p.waypoint_predictor, dims=dims, max_steps=max_steps,
+                      controller_factory=p.controller_factory, **env_kwargs)
