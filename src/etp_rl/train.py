@@ -14,6 +14,8 @@ import hydra
 from omegaconf import DictConfig
 
 import etp_rl.config  # noqa: F401  (registers the typed schemas with Hydra's ConfigStore)
+from etp_rl.config.validation import ConfigError
+from etp_rl.runtime import CheckpointError, RunFolderLocked, release_run_locks
 
 log = logging.getLogger(__name__)
 
@@ -28,7 +30,8 @@ class StageNotBuiltError(RuntimeError):
 
 
 def run_stage(cfg: DictConfig) -> object:
-    """Import ``etp_rl.stages.<cfg.stage.name>`` and call its ``run(cfg)``."""
+    """Import ``etp_rl.stages.<cfg.stage.name>`` and call its ``run(cfg)``; the run folders it locked are
+    released when it returns or fails."""
     name = cfg.stage.name
     module_name = f"etp_rl.stages.{STAGE_MODULES.get(name, name)}"
     try:
@@ -40,14 +43,17 @@ def run_stage(cfg: DictConfig) -> object:
             f"stage={name!r} is not implemented yet in this version of etp-rl "
             f"(no module {module_name}); nothing was trained."
         ) from None
-    return module.run(cfg)
+    try:
+        return module.run(cfg)
+    finally:
+        release_run_locks()
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     try:
         run_stage(cfg)
-    except StageNotBuiltError as err:
+    except (StageNotBuiltError, ConfigError, RunFolderLocked, CheckpointError) as err:
         log.error("%s", err)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

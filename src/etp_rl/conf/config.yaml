@@ -15,7 +15,8 @@ pipeline:
 
 seed: 0  # global seed: torch, numpy, python and the env's episode schedule
 init_from: null  # checkpoint file or run directory of the previous stage (null: from scratch / none)
-resume: false  # continue this run directory's latest checkpoint
+resume: false  # continue this run directory's latest readable checkpoint (eval: its episodes.jsonl)
+keep_checkpoints: 2  # ckpt_<iteration>.pt files kept beside best.pt (the newest; >= 1)
 num_threads: null  # torch intra-op threads; null = torch's default. Use 1 when other jobs share the cores
 hydra:
   run:

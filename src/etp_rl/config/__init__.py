@@ -8,11 +8,12 @@ from .evaluate import EvalConfig
 from .optim import OptimConfig
 from .pretrain import PretrainConfig, PretrainSource
 from .rft import AdvantageConfig, GRPOLossConfig, RFTConfig
+from .run import RunConfig
 from .sft import SFTConfig
 
 __all__ = [
     "AdvantageConfig", "EvalConfig", "GRPOLossConfig", "OptimConfig", "PretrainConfig", "PretrainSource",
-    "RFTConfig", "SFTConfig", "register_configs",
+    "RFTConfig", "RunConfig", "SFTConfig", "register_configs",
 ]
 
 

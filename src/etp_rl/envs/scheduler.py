@@ -15,7 +15,8 @@ exposes it as ``group_id`` and ``episode_id = group_id·G + member``.
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Sequence
+from typing import Any, Literal
 
 import torch
 
@@ -60,6 +61,26 @@ class EpisodeScheduler:
         self._counter = 0
         self._slot_resets = torch.zeros(self.num_slots, dtype=torch.long)
         self._group_draws: dict[tuple[int, int], tuple[int, int]] = {}  # (group, k) -> (dataset idx, instance)
+
+    def exclude(self, dataset_indices: Sequence[int]) -> None:
+        """Never hand out these dataset indices (a resumed evaluation skips the episodes it already has); the
+        others keep their dataset index. Restarts the schedule with the current seed."""
+        drop = torch.as_tensor(list(dataset_indices), dtype=torch.long)
+        self.share = self.share[~torch.isin(self.share, drop)]
+        if self.mode == "shuffle" and self.share.numel() == 0:
+            raise ValueError(f"worker {self.worker_id} has no episodes left after excluding {drop.numel()}")
+        self.seed_stream(self.seed)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The schedule's position and random state (what a resumed run needs to continue the same stream)."""
+        return {"gen": self._gen.get_state(), "order": self._order.clone(), "pos": self._pos,
+                "counter": self._counter, "slot_resets": self._slot_resets.clone(),
+                "group_draws": dict(self._group_draws)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._gen.set_state(state["gen"])
+        self._order, self._pos, self._counter = state["order"].clone(), int(state["pos"]), int(state["counter"])
+        self._slot_resets, self._group_draws = state["slot_resets"].clone(), dict(state["group_draws"])
 
     def _new_order(self) -> torch.Tensor:
         if self.mode == "sequential":

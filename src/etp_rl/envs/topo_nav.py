@@ -58,7 +58,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -224,6 +224,17 @@ class TopoNavEnv(EnvBase):
     def exhausted(self) -> bool:
         """Sequential schedule: every episode of this worker's share has been handed out."""
         return self.scheduler.exhausted
+
+    def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        """The env's random and scheduling state between iterations: its generator (waypoint augmentation,
+        controller noise) and the scheduler's. Episode state is not included: every slot resets at an
+        iteration start. (Replaces ``nn.Module.state_dict``: the env's modules, featurisers and waypoint
+        predictors, are fixed during training and rebuilt from the config.)"""
+        return {"gen": self._gen.get_state(), "scheduler": self.scheduler.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+        self._gen.set_state(state["gen"])
+        self.scheduler.load_state_dict(state["scheduler"])
 
     def _set_seed(self, seed: int | None) -> None:
         seed = 0 if seed is None else int(seed)

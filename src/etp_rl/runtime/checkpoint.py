@@ -1,7 +1,9 @@
-"""Atomic checkpoints with model, optimiser, scheduler and RNG state, and resume discovery.
+"""Atomic checkpoints with model, optimiser, scheduler and RNG state, resume discovery and retention.
 
 A checkpoint is written to ``<name>.tmp`` then renamed, so a run killed mid-write never leaves a half file.
-``latest_checkpoint(dir)`` finds the newest ``ckpt_*.pt`` (by the iteration in its name).
+``latest_checkpoint(dir)`` finds the newest ``ckpt_*.pt`` (by the iteration in its name);
+``iteration_checkpoints(dir)`` lists them newest first (resume falls back along it past an unreadable file) and
+``prune_checkpoints(dir, keep_last)`` deletes all but the newest ``keep_last`` (``best.pt`` is never touched).
 """
 
 from __future__ import annotations
@@ -15,9 +17,14 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["save_checkpoint", "load_checkpoint", "latest_checkpoint", "rng_state", "set_rng_state"]
+__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "latest_checkpoint", "iteration_checkpoints",
+           "prune_checkpoints", "rng_state", "set_rng_state"]
 
 _CKPT_RE = re.compile(r"ckpt_(\d+)\.pt$")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file exists but cannot be read (truncated, garbage, not a ``save_checkpoint`` dict)."""
 
 
 def rng_state() -> dict[str, Any]:
@@ -44,7 +51,10 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint written by ``save_checkpoint``; a clear error if it is missing."""
+    """Load a checkpoint written by ``save_checkpoint``.
+
+    Raises ``FileNotFoundError`` when it is missing and ``CheckpointError`` (naming the file) when it cannot be read.
+    """
     path = Path(path)
     if path.is_dir():
         found = latest_checkpoint(path)
@@ -53,7 +63,21 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         path = found
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    return torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # truncated zip, garbage bytes, unpickling errors: all mean "not a checkpoint"
+        raise CheckpointError(f"checkpoint {path} ({path.stat().st_size} bytes) cannot be read, it is truncated "
+                              f"or not a torch checkpoint: {type(err).__name__}: {err}") from err
+    if not isinstance(ckpt, dict) or "model" not in ckpt:
+        raise CheckpointError(f"checkpoint {path} holds no 'model' state (got {type(ckpt).__name__})")
+    return ckpt
+
+
+def iteration_checkpoints(directory: str | Path) -> list[Path]:
+    """The ``ckpt_<iter>.pt`` files of ``directory``, newest (highest iteration) first."""
+    d = Path(directory)
+    found = [(int(m.group(1)), p) for p in d.glob("ckpt_*.pt") if (m := _CKPT_RE.search(p.name))] if d.is_dir() else []
+    return [p for _, p in sorted(found, reverse=True)]
 
 
 def latest_checkpoint(directory: str | Path) -> Path | None:
@@ -62,9 +86,19 @@ def latest_checkpoint(directory: str | Path) -> Path | None:
     for d in (directory / "checkpoints", directory):
         if not d.is_dir():
             continue
-        found = [(int(m.group(1)), p) for p in d.glob("ckpt_*.pt") if (m := _CKPT_RE.search(p.name))]
+        found = iteration_checkpoints(d)
         if found:
-            return max(found)[1]
+            return found[0]
         if (d / "best.pt").is_file():
             return d / "best.pt"
     return None
+
+
+def prune_checkpoints(directory: str | Path, keep_last: int) -> list[Path]:
+    """Delete every ``ckpt_<iter>.pt`` of ``directory`` but the newest ``keep_last``; returns the deleted files."""
+    if keep_last < 1:
+        raise ValueError(f"keep_last must be >= 1 (the latest checkpoint is what resume needs), got {keep_last}")
+    old = iteration_checkpoints(directory)[keep_last:]
+    for p in old:
+        p.unlink(missing_ok=True)
+    return old

@@ -1,4 +1,4 @@
-"""Pieces every stage uses: the run folder, env/planner construction, checkpoint loading, evaluation.
+"""Pieces every stage uses: the run folder, env/planner construction, planner weights, evaluation.
 
 Kept here (not in each stage) so each stage file reads top to bottom as one loop (STYLE §7).
 """
@@ -22,13 +22,13 @@ from tqdm.auto import tqdm
 from etp_rl.envs import METRIC_KEYS, TopoNavEnv
 from etp_rl.envs.factory import WORLDS, env_config, make_env
 from etp_rl.models import ETPPlanner, make_planner
-from etp_rl.runtime import load_checkpoint, seed_everything
+from etp_rl.config.validation import check_config
+from etp_rl.runtime import load_checkpoint, lock_run_folder, seed_everything
 from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
-    "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "restore_training_state", "resume_or_init",
-    "derangement",
+    "evaluate", "selection_score", "aggregate_rows", "derangement",
 ]
 
 log = logging.getLogger(__name__)
@@ -40,6 +40,7 @@ class RunContext:
     resume: bool
     rank: int = 0
     world_size: int = 1
+    keep_checkpoints: int = 2
 
     @property
     def is_main(self) -> bool:
@@ -65,18 +66,20 @@ def _hydra_output_dir() -> Path | None:
 
 
 def start_run(cfg: DictConfig) -> RunContext:
-    """Join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's, or ``cfg.run_dir``) and
-    write the resolved config before step 1 (rank 0)."""
+    """Check the whole config, join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's,
+    or ``cfg.run_dir``), lock it and write the resolved config before step 1 (rank 0)."""
+    check_config(cfg)  # every key's type and range, before any expensive work
     rank, world = init_distributed()
     if cfg.get("num_threads"):
         torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
-        run_dir.mkdir(parents=True, exist_ok=True)
+        lock_run_folder(run_dir)  # a second run in this folder fails here, naming the process that holds it
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         log.info("run folder: %s", run_dir)
     seed_everything(int(cfg.seed) + rank)
-    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world)
+    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
+                      keep_checkpoints=int(cfg.get("keep_checkpoints", 2)))
 
 
 def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:
@@ -236,49 +239,3 @@ def aggregate_rows(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     out = {k: sum(r[k] for r in rows) / len(rows) for k in METRIC_KEYS}
     out["num_episodes"] = len(rows)
     return out
-
-
-def env_state(env: TopoNavEnv) -> dict[str, Any]:
-    """The env's random and scheduling state between iterations (every slot is reset at an iteration start)."""
-    s = env.scheduler
-    return {"gen": env._gen.get_state(), "sched_gen": s._gen.get_state(), "order": s._order.clone(),
-            "pos": s._pos, "counter": s._counter, "slot_resets": s._slot_resets.clone(),
-            "group_draws": dict(s._group_draws)}
-
-
-def load_env_state(env: TopoNavEnv, state: dict[str, Any]) -> None:
-    s = env.scheduler
-    env._gen.set_state(state["gen"])
-    s._gen.set_state(state["sched_gen"])
-    s._order, s._pos, s._counter = state["order"].clone(), state["pos"], state["counter"]
-    s._slot_resets, s._group_draws = state["slot_resets"].clone(), dict(state["group_draws"])
-
-
-def restore_training_state(ckpt: dict[str, Any] | None, optimizer, scheduler, env: TopoNavEnv) -> tuple[int, float]:
-    """Restore optimiser, schedule, env stream and RNG from ``ckpt``; returns (next iteration, best score)."""
-    from etp_rl.runtime import set_rng_state  # noqa: PLC0415
-
-    if ckpt is None:
-        return 0, float("-inf")
-    optimizer.load_state_dict(ckpt["optimizer"])
-    scheduler.load_state_dict(ckpt["scheduler"])
-    load_env_state(env, ckpt["env_state"])
-    set_rng_state(ckpt["rng"])
-    return ckpt["iteration"], ckpt["best_score"]
-
-
-def resume_or_init(ctx: RunContext, cfg: DictConfig, planner: ETPPlanner) -> dict[str, Any] | None:
-    """On ``resume=true`` return this run's latest checkpoint; otherwise load ``init_from`` weights (if any)."""
-    from etp_rl.runtime import latest_checkpoint  # noqa: PLC0415
-
-    if ctx.resume:
-        path = latest_checkpoint(ctx.run_dir / "checkpoints")
-        if path is not None and path.name != "best.pt":
-            ckpt = load_checkpoint(path)
-            planner.load_state_dict(ckpt["model"])
-            log.info("resuming %s from %s (iteration %d)", cfg.stage.name, path, ckpt["iteration"])
-            return ckpt
-        log.warning("resume=true but %s holds no checkpoint: starting from scratch", ctx.run_dir)
-    if cfg.get("init_from"):
-        load_planner_weights(planner, cfg.init_from)
-    return None

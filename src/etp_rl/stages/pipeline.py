@@ -25,7 +25,8 @@ def _sub(cfg: DictConfig, stage: str, run_dir, **extra: Any) -> DictConfig:
     with open_dict(c):
         c.stage = {"name": stage}
         c.run_dir = str(run_dir)
-        c.resume = bool(cfg.get("resume", False)) and (run_dir / "checkpoints").exists()
+        started = (run_dir / "checkpoints").exists() or (run_dir / "episodes.jsonl").exists()  # training / eval
+        c.resume = bool(cfg.get("resume", False)) and started
         for k, v in extra.items():
             OmegaConf.update(c, k, v, merge=True)
     return c

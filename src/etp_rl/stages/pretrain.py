@@ -24,10 +24,9 @@ from etp_rl.data import load_episodes
 from etp_rl.envs.contract import ACTION_MASK, ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS, TASK_ID
 from etp_rl.models import ETPPlanner
 from etp_rl.objectives.pretrain import mask_tokens, mlm_loss, sap_loss
-from etp_rl.runtime import (
-    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
-)
-from etp_rl.stages.common import build_env, build_planner, load_planner_weights, resume_or_init, start_run
+from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl
+from etp_rl.stages.checkpoints import StageCheckpoints, resume_or_init
+from etp_rl.stages.common import build_env, build_planner, load_planner_weights, start_run
 from etp_rl.stages.pretrain_data import ExpertSteps, MixedSteps, collect_expert_steps, shuffle_instructions
 
 __all__ = ["run", "pretrain_losses", "validate", "source_steps", "validation_source", "report"]
@@ -133,20 +132,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=p.num_steps, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     gen = torch.Generator().manual_seed(int(cfg.seed))
-    start, best = 0, float("-inf")
-    if ckpt is not None:
-        optimizer.load_state_dict(ckpt["optimizer"])
-        scheduler.load_state_dict(ckpt["scheduler"])
-        set_rng_state(ckpt["rng"])
-        gen.set_state(ckpt["gen"])
-        start, best = ckpt["iteration"], ckpt["best_score"]
+    checkpoints = StageCheckpoints(ctx, "pretrain", model=planner, optimizer=optimizer, scheduler=scheduler, gen=gen)
+    start = checkpoints.restore(ckpt)  # exact resume (None: fresh start)
     logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
-
-    def save(it_next: int, name: str) -> None:
-        save_checkpoint(ctx.run_dir / "checkpoints" / name, {
-            "stage": "pretrain", "iteration": it_next, "model": planner.state_dict(),
-            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": rng_state(),
-            "gen": gen.get_state(), "best_score": best})
 
     bar = tqdm(range(start, p.num_steps), desc="pretrain", initial=start, total=p.num_steps, dynamic_ncols=True)
     for it in bar:
@@ -172,16 +160,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             v_shuf = validate(planner, val_shuffled, mask_prob=p.mask_prob)
             row |= {"val/sap_acc": v["sap_acc"], "val/mlm_acc": v["mlm_acc"], "val/score": score,
                     "val/sap_acc_shuffled_text": v_shuf["sap_acc"]}
-            if score > best:
-                best = score
-                save(it + 1, "best.pt")
-            save(it + 1, f"ckpt_{it + 1}.pt")
+            checkpoints.save(it + 1, score)  # ckpt_<it+1>.pt, and best.pt on a new best
             bar.set_postfix(sap=f"{v['sap_acc']:.2f}", mlm=f"{v['mlm_acc']:.2f}")
         logger.log(row)
     rows = read_jsonl(logger.jsonl)
     plot_curves(rows, ["train/sap_loss", "train/mlm_loss", ("val/sap_acc", "val/sap_acc_shuffled_text"), "val/mlm_acc"],
                 ctx.run_dir / "curves.png", title="Pretraining (SAP + MLM)")
-    summary = {"best_val_score": best, "run_dir": str(ctx.run_dir)}
+    summary = {"best_val_score": checkpoints.best, "run_dir": str(ctx.run_dir)}
     if p.report_split:
         summary |= report(cfg, planner, ctx.run_dir / "checkpoints" / "best.pt")
         log.info("best checkpoint on %s: %s", p.report_split, summary)

@@ -20,14 +20,10 @@ from tqdm.auto import tqdm
 from etp_rl.collectors import group_rollout
 from etp_rl.models import freeze, make_actor
 from etp_rl.objectives import GroupAdvantage, GRPOLoss
-from etp_rl.runtime import (
-    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
-)
+from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
-from etp_rl.stages.common import (
-    NullLogger, build_env, build_planner, env_state, evaluate, restore_training_state, resume_or_init, selection_score,
-    start_run,
-)
+from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
+from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
 
 __all__ = ["run"]
 
@@ -38,8 +34,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = start_run(cfg)
     r = cfg.rft
     G = r.group_size
-    if r.rollout_grad_reduce not in ("sum", "mean"):
-        raise ValueError(f"rft.rollout_grad_reduce must be 'sum' or 'mean', got {r.rollout_grad_reduce!r}")
     if not cfg.get("init_from") and not ctx.resume:
         log.warning("rft without init_from: the reference policy is the random initialisation")
     # --- env (group mode), planner, reference, loss, optimiser
@@ -54,26 +48,18 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     freeze(planner, trainable=list(r.trainable), dropout_in_frozen=r.dropout_in_frozen)
     actor = make_actor(planner, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
     loss_fn = GRPOLoss(actor, **OmegaConf.to_container(r.loss, resolve=True))  # reference = actor now (SFT)
-    if ckpt is not None:
-        loss_fn.load_state_dict(ckpt["loss"])  # restores the frozen reference too
     advantage = GroupAdvantage(**OmegaConf.to_container(r.advantage, resolve=True), group_size=G)
     o = r.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
                                fused=o.fused)
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
-    start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
+    checkpoints = StageCheckpoints(ctx, "rft", model=planner, loss=loss_fn, optimizer=optimizer, scheduler=scheduler,
+                                   env_state=env)
+    start = checkpoints.restore(ckpt)  # exact resume, the frozen reference included (None: fresh start)
     logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
               else NullLogger())
     trainable = [p for p in planner.parameters() if p.requires_grad]
-
-    def save(it_next: int, name: str) -> None:
-        if not ctx.is_main:
-            return
-        save_checkpoint(ctx.run_dir / "checkpoints" / name, {
-            "stage": "rft", "iteration": it_next, "model": planner.state_dict(), "loss": loss_fn.state_dict(),
-            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": rng_state(),
-            "env_state": env_state(env), "best_score": best})
 
     bar = tqdm(range(start, r.num_iters), desc="rft", initial=start, total=r.num_iters, dynamic_ncols=True,
                disable=not ctx.is_main)
@@ -115,18 +101,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         # --- evaluate + checkpoint
         last = it + 1 == r.num_iters
         if ctx.is_main and ((it + 1) % r.eval_every == 0 or last):
-            summary, _ = evaluate(eval_env, actor, progress=False)
-            score = selection_score(summary, r.select_metric)
-            row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
-            if score > best:
-                best = score
-                save(it + 1, "best.pt")
-            save(it + 1, f"ckpt_{it + 1}.pt")
-            bar.set_postfix(R=f"{row['train/reward']:.2f}", sr=f"{summary['success']:.2f}", best=f"{best:.2f}")
+            row |= evaluate_and_checkpoint(checkpoints, it + 1, eval_env, actor, r.select_metric)
+            bar.set_postfix(R=f"{row['train/reward']:.2f}", sr=f"{row['eval/success']:.2f}",
+                            best=f"{checkpoints.best:.2f}")
         logger.log(row)
     if not ctx.is_main:
-        return {"best_score": best, "run_dir": str(ctx.run_dir)}
+        return {"best_score": checkpoints.best, "run_dir": str(ctx.run_dir)}
     rows = read_jsonl(logger.jsonl)
     plot_curves(rows, ["train/reward", "train/success", "eval/success", "eval/spl", "train/clip_fraction",
                        "train/kl_to_ref"], ctx.run_dir / "curves.png", title="GRPO RFT")
-    return {"best_score": best, "run_dir": str(ctx.run_dir)}
+    return {"best_score": checkpoints.best, "run_dir": str(ctx.run_dir)}

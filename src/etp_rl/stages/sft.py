@@ -23,14 +23,10 @@ from tqdm.auto import tqdm
 from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
 from etp_rl.models import make_actor
 from etp_rl.objectives.dagger import DAggerLoss
-from etp_rl.runtime import (
-    MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
-)
+from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
-from etp_rl.stages.common import (
-    NullLogger, build_env, build_planner, env_state, evaluate, restore_training_state, resume_or_init, selection_score,
-    start_run,
-)
+from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
+from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
 
 __all__ = ["run"]
 
@@ -57,8 +53,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=s.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     student = s.student_action
-    if student not in ("sample", "argmax"):
-        raise ValueError(f"sft.student_action must be 'sample' or 'argmax', got {student!r}")
     frames = num_envs * env.max_steps
     k = int(s.num_collectors)
     if k > 1:  # worker processes, each with its share of the slots and of the split
@@ -77,17 +71,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     collector, mixer = make_dagger_collector(
         source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
-    start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
+    checkpoints = StageCheckpoints(ctx, "sft", model=planner, optimizer=optimizer, scheduler=scheduler,
+                                   env_state=env)
+    start = checkpoints.restore(ckpt)  # exact resume (None: fresh start)
     logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
               else NullLogger())
-
-    def save(it_next: int, path_name: str) -> None:
-        if not ctx.is_main:
-            return
-        save_checkpoint(ctx.run_dir / "checkpoints" / path_name, {
-            "stage": "sft", "iteration": it_next, "model": planner.state_dict(), "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(), "rng": rng_state(), "env_state": env_state(env),
-            "best_score": best, "model_cfg": dict(planner.cfg.__dict__)})
 
     bar = tqdm(range(start, s.num_iters), desc="sft", initial=start, total=s.num_iters, dynamic_ncols=True,
                disable=not ctx.is_main)
@@ -122,19 +110,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         # --- evaluate + checkpoint
         last = it + 1 == s.num_iters
         if ctx.is_main and ((it + 1) % s.eval_every == 0 or last):
-            summary, _ = evaluate(eval_env, actor, progress=False)
-            score = selection_score(summary, s.select_metric)
-            row |= {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
-            if score > best:
-                best = score
-                save(it + 1, "best.pt")
-            save(it + 1, f"ckpt_{it + 1}.pt")
-            bar.set_postfix(sr=f"{summary['success']:.2f}", spl=f"{summary['spl']:.2f}", best=f"{best:.2f}")
+            row |= evaluate_and_checkpoint(checkpoints, it + 1, eval_env, actor, s.select_metric)
+            bar.set_postfix(sr=f"{row['eval/success']:.2f}", spl=f"{row['eval/spl']:.2f}",
+                            best=f"{checkpoints.best:.2f}")
         logger.log(row)
     collector.shutdown()
     if not ctx.is_main:
-        return {"best_score": best, "run_dir": str(ctx.run_dir)}
+        return {"best_score": checkpoints.best, "run_dir": str(ctx.run_dir)}
     rows = read_jsonl(logger.jsonl)
     plot_curves(rows, ["train/loss_bc", "train/expert_agreement", "train/teacher_ratio", "train/success",
                        "eval/success", "eval/spl"], ctx.run_dir / "curves.png", title="DAgger SFT")
-    return {"best_score": best, "run_dir": str(ctx.run_dir)}
+    return {"best_score": checkpoints.best, "run_dir": str(ctx.run_dir)}
