@@ -46,6 +46,7 @@ class EpisodeScheduler:
         if not 0 <= worker_id < num_workers:
             raise ValueError(f"worker_id {worker_id} not in [0, num_workers={num_workers})")
         self.share = torch.arange(worker_id, num_episodes, num_workers)
+        self.placeholder = int(self.share[0]) if self.share.numel() else 0  # what an idle slot holds (masked)
         if mode == "shuffle" and self.share.numel() == 0:
             raise ValueError(f"worker {worker_id} of {num_workers} has no episodes (split has {num_episodes})")
         self.mode, self.G, self.num_slots = mode, group_size, num_slots

@@ -262,7 +262,7 @@ class TopoNavEnv(EnvBase):
         E = self.episodes
         ep, inst = self.scheduler.next_episodes(idx)
         idle = ep < 0
-        played = torch.where(idle, self.scheduler.share[0], ep)
+        played = torch.where(idle, self.scheduler.placeholder, ep)
         G = self.group_size
         member = idx % G
         self.ids[idx, 0] = torch.where(idle, -1, inst * G + member)
