@@ -251,3 +251,15 @@ def test_rft_killed_and_resumed_equals_uninterrupted_run(tmp_path, monkeypatch):
     b = load_checkpoint(tmp_path / "cut" / "checkpoints" / "ckpt_3.pt")
     assert _same_model(a["model"], b["model"]) and _same_model(a["loss"], b["loss"])
     assert sorted(a) == sorted(b) and {"model_cfg", "env_state", "optimizer", "loss"} <= set(a)
+
+
+@pytest.mark.parametrize("overrides", [[], ["stage=pretrain"], ["stage=sft", "sft=improved"], ["stage=rft", "rft=improved"],
+                                       ["stage=rft", "rft=reference"], ["stage=sft", "env=r2r_graph"],
+                                       ["stage=eval", "init_from=runs/x"], ["model=paper"]])
+def test_shipped_configs_pass_the_checks(overrides):
+    from hydra import compose, initialize_config_module
+
+    from etp_rl.config.validation import check_config
+
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        check_config(compose("config", overrides=overrides))
