@@ -68,8 +68,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     except Exception as err:  # truncated zip, garbage bytes, unpickling errors: all mean "not a checkpoint"
         raise CheckpointError(f"checkpoint {path} ({path.stat().st_size} bytes) cannot be read, it is truncated "
                               f"or not a torch checkpoint: {type(err).__name__}: {err}") from err
-    if not isinstance(ckpt, dict) or "model" not in ckpt:
-        raise CheckpointError(f"checkpoint {path} holds no 'model' state (got {type(ckpt).__name__})")
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"checkpoint {path} holds a {type(ckpt).__name__}, not a save_checkpoint dict")
     return ckpt
 
 
