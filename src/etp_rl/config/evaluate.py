@@ -19,3 +19,9 @@ class EvalConfig:
     """Give each episode another episode's instruction (the 'does it read?' control)."""
     policy: str = "planner"
     """planner | expert | stop | random | forward (trivial baselines)."""
+    trace: bool = True
+    """Write trace.jsonl: per-step positions, distances, candidates and action probabilities (~6 KB per episode)."""
+    report: bool = True
+    """Write report.html (python -m etp_rl.report) at the end; needs trace for paths and failure kinds."""
+    report_panoramas: int = 24
+    """Episodes of the report that get panorama strips (house world; rendered at the recorded poses)."""

@@ -186,13 +186,15 @@ def evaluate(
     *,
     exploration: ExplorationType = ExplorationType.DETERMINISTIC,
     on_episode: Callable[[dict[str, Any], TensorDictBase], None] | None = None,
+    trace: Callable[[dict[str, Any], TensorDictBase, TopoNavEnv], None] | None = None,
     progress: bool = True,
     desc: str = "eval",
 ) -> tuple[dict[str, float], list[dict[str, Any]]]:
     """Play every episode of a sequential-schedule env once; returns (mean metrics, per-episode rows).
 
     ``on_episode(row, env)`` runs right after each batch of episodes ends, while the env still holds their paths
-    (``env.recorder``, row ``"_slot"``), e.g. to append a JSONL row or draw a picture.
+    (``env.recorder``, row ``"_slot"``), e.g. to append a JSONL row or draw a picture. ``trace(row, traj, env)``
+    runs just before it with the batch's rollout ``traj`` [B,T] (``etp_rl.report.TraceWriter``).
     """
     if env.scheduler.mode != "sequential":
         raise ValueError("evaluate() needs an env with schedule='sequential' (every episode exactly once)")
@@ -220,6 +222,8 @@ def evaluate(
             row = {"dataset_index": ds, "episode_id": ep.episode_id, "scene_id": ep.scene_id,
                    **{k: float(final["metrics", k][i]) for k in METRIC_KEYS}}
             rows.append(row)
+            if trace is not None:
+                trace({**row, "_slot": i}, traj, env)
             if on_episode is not None:
                 on_episode({**row, "_slot": i}, env)
     bar.close()

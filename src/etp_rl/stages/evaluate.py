@@ -2,8 +2,9 @@
 
 Writes into the run folder: ``episodes.jsonl`` (one row per episode, appended as episodes finish, so a killed
 evaluation resumes with ``resume=true`` without redoing them), ``metrics.json`` and ``metrics.md`` (NE, OSR,
-SR, SPL, nDTW, SDTW, ...), ``info.json`` (dataset, split, checkpoint, policy) and top-down pictures of the first
-episodes (house world).
+SR, SPL, nDTW, SDTW, ...), ``info.json`` (dataset, split, checkpoint, policy), top-down pictures of the first
+episodes (house world), ``trace.jsonl`` (per-step records, ``eval.trace``) and ``report.html`` (``eval.report``,
+``etp_rl.report``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from omegaconf import DictConfig
 
 from etp_rl.models import make_actor
 from etp_rl.models.baselines import make_baseline
+from etp_rl.report import TraceWriter, write_report
 from etp_rl.runtime import read_jsonl
 from etp_rl.stages.common import (
     aggregate_rows, build_env, build_planner, derangement, evaluate, load_planner_weights, start_run,
@@ -89,7 +91,8 @@ def evaluate_checkpoint(cfg: DictConfig, run_dir: Path, *, resume: bool = False)
                          reference_path=ref, title=title, instruction=ep.instruction.instruction_text)
             drawn[0] += 1
 
-    summary, rows = evaluate(env, policy, on_episode=on_episode, desc=f"eval {e.split}")
+    tracer = TraceWriter(run_dir, resume=resume) if e.trace else None
+    summary, rows = evaluate(env, policy, on_episode=on_episode, trace=tracer, desc=f"eval {e.split}")
     summary = aggregate_rows(done + rows)
     info = {"world": cfg.env.get("world"), "env": cfg.env.name, "split": e.split, "policy": e.policy,
             "checkpoint": str(cfg.get("init_from")), "shuffle_instructions": bool(e.shuffle_instructions),
@@ -98,6 +101,8 @@ def evaluate_checkpoint(cfg: DictConfig, run_dir: Path, *, resume: bool = False)
     (run_dir / "metrics.json").write_text(json.dumps(summary, indent=2))
     (run_dir / "metrics.md").write_text(metrics_table({f"{e.policy} on {e.split}": summary}))
     log.info("eval %s on %s: %s", e.policy, e.split, json.dumps({k: round(v, 4) for k, v in summary.items()}))
+    if e.report:
+        log.info("report: %s", write_report([run_dir], panoramas=e.report_panoramas))
     return summary
 
 
