@@ -1,4 +1,4 @@
-"""Headless Chromium through selenium + Debian's chromium-driver, for the report tests (skip reasons when absent)."""
+"""Headless Chromium through selenium and Debian's chromium-driver, for the report tests."""
 
 from __future__ import annotations
 

@@ -24,7 +24,7 @@ def eval_runs(tmp_path_factory):
                       "pretrain.val_samples=4", "pretrain.val_every=4", "pretrain.batch_size=8"))
     out = []
     for name, extra in (("plain", ()), ("shuffled", ("eval.shuffle_instructions=true",))):
-        run_stage(box_cfg("eval", d / name, "eval.num_envs=4", "eval.split=val_unseen", f"init_from={d / 'pre'}",
-                          *extra))
+        run_stage(box_cfg("eval", d / name, "eval.num_envs=4", "eval.split=val_unseen",
+                          f"init_from={d / 'pre'}", *extra))
         out.append(d / name)
     return tuple(out)

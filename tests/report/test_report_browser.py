@@ -1,5 +1,6 @@
-"""report.html in headless Chromium: no console errors, the filters change the visible rows, the numbers shown
-equal metrics.json, the episode view draws; a screenshot is written. Skips, with the reason, without Chromium."""
+"""report.html in headless Chromium: no console errors, the filters change the visible rows, the numbers
+shown equal metrics.json, the episode view draws; a screenshot is written. Skips, with the reason, without
+Chromium."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import json
 import time
 
 import pytest
-
 from _browser import chromium, console_errors, missing
 from _page import page_data
+
 from etp_rl.report import write_report
 from etp_rl.runtime import read_jsonl
 
@@ -25,8 +26,8 @@ def _open(driver, page):
 
 
 def _visible_rows(driver, table="episodes") -> int:
-    return driver.execute_script(f"return [...document.querySelectorAll('#{table} tbody tr')].filter(r => !r.hidden"
-                                 " && r.offsetParent !== null).length")
+    return driver.execute_script(f"return [...document.querySelectorAll('#{table} tbody tr')]"
+                                 ".filter(r => !r.hidden && r.offsetParent !== null).length")
 
 
 def _set(driver, element_id: str, value: str) -> None:

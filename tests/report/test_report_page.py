@@ -7,8 +7,8 @@ import re
 import shutil
 
 import pytest
-
 from _page import page_data
+
 from etp_rl.report import FAILURE_KINDS, failure_kind, write_report
 from etp_rl.report.__main__ import main
 from etp_rl.runtime import read_jsonl

@@ -33,6 +33,6 @@ def test_trace_matches_episodes_and_geometry(eval_runs):
                 # comes from the other visited nodes only) is where the agent went
                 c = s["cands"][s["action"] - 1]
                 nxt = t["steps"][k + 1]["pos"]
-                assert math.hypot(c[0] - nxt[0], c[1] - nxt[2]) < 0.5  # the controller stops within a step of it
+                assert math.hypot(c[0] - nxt[0], c[1] - nxt[2]) < 0.5  # the controller stops a step off
                 moved += 1
     assert moved > 0

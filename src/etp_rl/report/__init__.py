@@ -1,4 +1,4 @@
-"""A browsable HTML report of ``stage=eval`` folders: ``python -m etp_rl.report DIR [DIR ...]`` (docs/report.md)."""
+"""An HTML page of ``stage=eval`` folders: ``python -m etp_rl.report DIR [DIR ...]``; docs/report.md."""
 
 from __future__ import annotations
 

@@ -12,9 +12,9 @@ from etp_rl.report.page import write_report
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m etp_rl.report", description=__doc__)
-    ap.add_argument("folders", nargs="+", help="stage=eval folders, [NAME=]DIR; the first is the paired baseline")
+    ap.add_argument("folders", nargs="+", help="stage=eval folders as [NAME=]DIR; the first is the baseline")
     ap.add_argument("--out", type=Path, default=None,
-                    help="page path (default: <first>/report.html, or <first>/compare.html for several folders)")
+                    help="page path (default: <first>/report.html; <first>/compare.html for several folders)")
     ap.add_argument("--panoramas", type=int, default=24,
                     help="episodes that get panorama strips (house world; 0: none). Default 24")
     a = ap.parse_args(argv)

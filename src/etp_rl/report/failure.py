@@ -4,12 +4,14 @@
 |---|---|
 | ``success`` | stopped within 3 m of the goal (SR = 1) |
 | ``missed_stop`` | passed within 3 m at some point (OSR = 1) but did not stop there |
-| ``stopped_early`` | never within 3 m, and the walked path is shorter than ``D0 - 3 m`` (``D0``: geodesic distance start -> goal): it stopped before it had walked far enough to reach the goal's 3 m disc at all, whatever its direction |
+| ``stopped_early`` | never within 3 m, and the walked path is shorter than ``D0 - 3 m`` (see below) |
 | ``never_near`` | never within 3 m although it walked at least ``D0 - 3 m``: it went elsewhere |
 
-The kinds partition the episodes. A geodesic distance drops by at most the length walked, so ``PL < D0 - 3 m``
-implies "never within 3 m"; the rule needs only the episode metrics and ``D0`` (the trace's
-``start_distance``). Without ``D0`` an unsuccessful episode with OSR = 0 is ``never_near``.
+``D0`` is the geodesic distance start -> goal: a ``stopped_early`` agent stopped before it had walked far
+enough to reach the goal's 3 m disc at all, whatever its direction. The kinds partition the episodes. A
+geodesic distance drops by at most the length walked, so ``PL < D0 - 3 m`` implies "never within 3 m"; the
+rule needs only the episode metrics and ``D0`` (the trace's ``start_distance``). Without ``D0`` an
+unsuccessful episode with OSR = 0 is ``never_near``.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ __all__ = ["EvalRun", "load_run", "run_names"]
 
 @dataclass
 class EvalRun:
-    """One evaluation folder. ``traces`` is keyed by ``str(episode_id)`` (empty when ``trace.jsonl`` is absent)."""
+    """One evaluation folder; ``traces`` keyed by ``str(episode_id)`` (empty without ``trace.jsonl``)."""
 
     name: str
     folder: Path
@@ -44,7 +44,7 @@ def load_run(folder: str | Path, name: str | None = None) -> EvalRun:
 
 
 def run_names(folders: list[Path]) -> list[str]:
-    """The shortest path suffixes that tell the folders apart: ``[x/a/eval, x/b/eval]`` -> ``[a/eval, b/eval]``."""
+    """The shortest path suffixes telling folders apart: ``[x/a/eval, x/b/eval]`` -> ``[a/eval, b/eval]``."""
     parts = [f.resolve().parts for f in folders]
     for k in range(1, max(len(p) for p in parts) + 1):
         names = ["/".join(p[-k:]) for p in parts]

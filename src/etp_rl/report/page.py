@@ -29,8 +29,8 @@ def _world(run: EvalRun) -> str:
 
 
 def choose_panorama_episodes(run: EvalRun, n: int) -> list[str]:
-    """Up to ``n`` episode ids with a trace, taken in episode order round-robin over the failure kinds, so every
-    kind has examples."""
+    """Up to ``n`` traced episode ids, in episode order round-robin over the failure kinds, so every kind has
+    examples."""
     by_kind: dict[str, list[str]] = {k: [] for k in FAILURE_KINDS}
     for r in run.rows:
         t = run.traces.get(str(r["episode_id"]))
@@ -76,7 +76,8 @@ def _maps(runs: list[EvalRun], scenes: set[str], files: Path, world: str) -> dic
         sim = house_sim(runs[0].config)
         for k, s in enumerate(sorted(scenes)):
             name = f"map_{k}.png"
-            maps[s] = {"type": "image", "src": f"{files.name}/{name}", "extent": house_map(sim, s, files / name)}
+            extent = house_map(sim, s, files / name)
+            maps[s] = {"type": "image", "src": f"{files.name}/{name}", "extent": extent}
     return maps
 
 
@@ -113,14 +114,14 @@ def build_data(runs: list[EvalRun], files: Path, *, panoramas: int = 24) -> dict
                 episodes[eid]["runs"][ri]["pano"] = f"{files.name}/{name}"
         pano_note = f"panorama strips for {len(chosen)} episodes (report option panoramas={panoramas})"
     elif world == "graph":
-        pano_note = "no panoramas: the MP3D graph world has no images (its features are geometric or precomputed)"
+        pano_note = "no panoramas: the MP3D graph world has no images (geometric or precomputed features)"
     scenes = {e["scene"] for e in episodes.values() if e.get("scene") and e.get("instr") is not None}
     return {
         "generated": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "world": world, "kinds": FAILURE_KINDS, "metrics": [label for label, _ in METRICS],
         "metric_keys": [k for _, k in METRICS], "panorama_note": pano_note,
-        "runs": [{"name": r.name, "folder": str(r.folder), "info": r.info, "metrics": r.metrics, "config": r.config,
-                  "traced": bool(r.traces)} for r in runs],
+        "runs": [{"name": r.name, "folder": str(r.folder), "info": r.info, "metrics": r.metrics,
+                  "config": r.config, "traced": bool(r.traces)} for r in runs],
         "maps": _maps(runs, scenes, files, world),
         "episodes": [episodes[e] for e in order],
     }

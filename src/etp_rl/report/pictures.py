@@ -1,8 +1,8 @@
-"""The report's pictures: house floor plans (one PNG per scene), panorama strips re-rendered at the recorded poses
-(house world), and the MP3D navigation graphs (node and edge lists, drawn by the page).
+"""The report's pictures: house floor plans (one PNG per scene), panorama strips re-rendered at the recorded
+poses (house world), and the MP3D navigation graphs (node and edge lists, drawn by the page).
 
-The house world is deterministic, so a panorama at a recorded (position, heading) is the one the agent saw: the
-strips cost no evaluation time and are made only for the episodes the report shows them for.
+The house world is deterministic, so a panorama at a recorded (position, heading) is the one the agent saw:
+the strips cost no evaluation time and are made only for the episodes the report shows them for.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def house_sim(config_yaml: str):
 
 
 def house_map(sim, scene_id: str, path: Path, px_per_m: float = 36.0) -> list[float]:
-    """Floor plan of ``scene_id`` written to ``path`` (PNG); returns its extent ``[x0, x1, z0, z1]`` in metres."""
+    """Floor plan of ``scene_id`` written to ``path`` (PNG); returns its extent ``[x0, x1, z0, z1]`` (m)."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -93,7 +93,7 @@ def panorama_strip(sim, scene_id: str, steps: list[dict[str, Any]], path: Path) 
 
 
 def graph_map(scan: str) -> dict[str, Any]:
-    """The navigation graph of an MP3D scan: ``nodes`` [[x, y, z], ...] (floor points) and ``edges`` [[i, j], ...]."""
+    """The navigation graph of an MP3D scan: ``nodes`` [[x, y, z], ...] (floor), ``edges`` [[i, j], ...]."""
     from etp_rl.data.mp3d_connectivity import load_scan_graph  # noqa: PLC0415
 
     g = load_scan_graph(scan)

@@ -8,15 +8,15 @@ One JSON object per finished episode: what the page needs beyond the episode met
 | ``start_distance`` | geodesic distance start -> goal (m), ``D0`` of the failure kinds |
 | ``goal`` | [x, y, z] |
 | ``reference`` | [[x, y, z], ...] the GT / reference path |
-| ``path`` | [[x, y, z, d], ...] the low-level path, at most ``max_points`` points (first and last kept), with the geodesic distance to the goal ``d`` at each |
+| ``path`` | [[x, y, z, d], ...] the low-level path (first, last, <= ``max_points``), ``d`` to the goal |
 | ``called_stop`` | the episode ended by the policy's STOP (false: the step limit forced it) |
 | ``steps`` | one entry per high-level decision, see below |
 
-A step: ``pos`` [x, y, z] and ``heading`` (yaw, rad) of the agent when deciding, ``dist`` its geodesic distance
-to the goal, ``action`` (0 = STOP, else the index into ``cands`` + 1), ``expert`` (same, the expert's choice),
-``p_stop`` and ``cands`` [[x, z, heading_cw, p], ...]: the legal ghost candidates in world coordinates, their
-clockwise angle from the agent's heading (rad, what the panorama mark uses) and the policy's probability (``p``
-and ``p_stop`` are null when the policy writes no ``logits``).
+A step: ``pos`` [x, y, z] and ``heading`` (yaw, rad) of the agent when deciding, ``dist`` its geodesic
+distance to the goal, ``action`` (0 = STOP, else the index into ``cands`` + 1), ``expert`` (same, the expert's
+choice), ``p_stop`` and ``cands`` [[x, z, heading_cw, p], ...]: the legal ghost candidates in world
+coordinates, their clockwise angle from the agent's heading (rad, what the panorama mark uses) and the
+policy's probability (``p`` and ``p_stop`` are null when the policy writes no ``logits``).
 
 The agent's heading is not an observation; it is recovered from ``pos_fts`` (the clockwise angle of each node
 from the heading, ``etp_rl.nav.topo_map``): heading = world yaw of another visited node + its angle. At the
@@ -46,7 +46,7 @@ def _r(x: float, nd: int = 2) -> float:
 
 
 def _heading(pos_fts: torch.Tensor, cur: int, vis_pos: torch.Tensor, n_vis: int, fallback: float) -> float:
-    """Agent yaw from the angle ``pos_fts`` gives a visited node with a known position (index ``1 + slot``)."""
+    """Agent yaw from the angle ``pos_fts`` gives a visited node of known position (index ``1 + slot``)."""
     cpos = vis_pos[cur]
     for v in range(n_vis):
         d = vis_pos[v] - cpos
