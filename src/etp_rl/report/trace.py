@@ -31,10 +31,12 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 
 from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, POS_FTS
+from etp_rl.envs.topo_nav import CURRENT_NODE
 
 __all__ = ["TraceWriter", "episode_trace"]
 
@@ -45,17 +47,16 @@ def _r(x: float, nd: int = 2) -> float:
     return round(float(x), nd)
 
 
-def _heading(pos_fts: torch.Tensor, cur: int, vis_pos: torch.Tensor, n_vis: int, fallback: float) -> float:
+def _heading(pos_fts: np.ndarray, cur: int, vis_pos: np.ndarray, n_vis: int, fallback: float) -> float:
     """Agent yaw from the angle ``pos_fts`` gives a visited node of known position (index ``1 + slot``)."""
     cpos = vis_pos[cur]
     for v in range(n_vis):
         d = vis_pos[v] - cpos
-        if v == cur or float(d[[0, 2]].norm()) < 0.2:
+        if v == cur or math.hypot(d[0], d[2]) < 0.2:
             continue
         f = pos_fts[1 + v]
-        h = math.atan2(float(f[0]), float(f[1]))  # clockwise from the heading
-        yaw_t = math.atan2(-float(d[0]), -float(d[2]))
-        return (yaw_t + h) % (2 * math.pi)
+        h = math.atan2(f[0], f[1])  # clockwise from the heading
+        return (math.atan2(-d[0], -d[2]) + h) % (2 * math.pi)
     return fallback % (2 * math.pi)
 
 
@@ -63,63 +64,58 @@ def episode_trace(traj: TensorDictBase, slot: int, env, row: dict[str, Any], *, 
                   ) -> dict[str, Any]:
     """The trace of the episode that just ended in batch row ``slot`` of the rollout ``traj`` [B,T] of ``env``
     (called before the env resets that row, while ``env.map`` and ``env.recorder`` still hold it)."""
-    t_ep = traj[slot]
-    done = t_ep["next", "done"].reshape(-1)
-    T = int(done.float().argmax()) + 1
+    get = lambda k: traj.get(k)[slot]  # noqa: E731  (only the keys used: a whole row copies every feature)
+    T = int(get(("next", "done")).reshape(-1).float().argmax()) + 1
     E, ds = env.episodes, int(row["dataset_index"])
     ep = E.episodes[ds]
     Nv = env.dims.max_visited
     vis_pos = env.map.vis_pos[slot]
-    n_vis = int(env.map.vis_n[slot])
-    idx = torch.tensor([slot])
-    goal = E.goal[ds]
     n = int(env.recorder.lengths[slot])
-    dense = env.recorder.path[slot, :n]
     keep = torch.unique(torch.linspace(0, n - 1, min(n, max_points)).round().long())
-    pts = dense[keep]
-    cur_nodes = t_ep["graph", "current"][:T].long() - 1  # visited slot of the agent at each decision
+    pts = env.recorder.path[slot, :n][keep]
+    cur_nodes = get(CURRENT_NODE)[:T].long() - 1  # visited slot of the agent at each decision
     step_pos = vis_pos[cur_nodes]
-    d_all = env.sim.geodesic_distance(idx, torch.cat([pts, step_pos])[None], goal[None])[0]
-    d_path, d_step = d_all[: len(pts)], d_all[len(pts):]
-    shortest = float(E.shortest[ds]) if not math.isnan(float(E.shortest[ds])) else float(d_path[0])
-    logits = t_ep.get("logits", None)
+    d_all = env.sim.geodesic_distance(torch.tensor([slot]), torch.cat([pts, step_pos])[None],
+                                      E.goal[ds][None])[0]
+    d_path, d_step = d_all[: len(pts)].tolist(), d_all[len(pts):].tolist()
+    shortest = float(E.shortest[ds])
+    shortest = d_path[0] if math.isnan(shortest) else shortest
+    mask = get(ACTION_MASK)[:T]
+    probs = None
+    if "logits" in traj.keys():
+        probs = torch.softmax(get("logits")[:T].float().masked_fill(~mask, float("-inf")), -1).numpy()
+    fts, mask = get(POS_FTS)[:T].numpy().astype(np.float64), mask.numpy()
+    actions, experts = get("action")[:T].tolist(), get(EXPERT_ACTION)[:T].tolist()
+    vp, sp = vis_pos.numpy().astype(np.float64), step_pos.numpy().astype(np.float64)
+    n_vis = int(env.map.vis_n[slot])
     steps = []
     for t in range(T):
-        mask = t_ep[ACTION_MASK][t]
-        fts = t_ep[POS_FTS][t]
-        cur = int(cur_nodes[t])
-        a, x = int(t_ep["action"][t]), int(t_ep[EXPERT_ACTION][t])
-        fallback = float(E.start_yaw[ds])
+        cur, a, x = int(cur_nodes[t]), actions[t], experts[t]
+        head = float(E.start_yaw[ds])
         if t == 0 and a > Nv and T > 1:  # first decision: where the chosen ghost led fixes the heading
-            f, d = fts[a], step_pos[1] - step_pos[0]
-            if float(d[[0, 2]].norm()) > 0.2:
-                fallback = math.atan2(-float(d[0]), -float(d[2])) + math.atan2(float(f[0]), float(f[1]))
-        head = _heading(fts, cur, vis_pos, n_vis, fallback) if t > 0 else fallback % (2 * math.pi)
-        ghosts = [int(g) for g in mask[1 + Nv:].nonzero().flatten()]
-        probs = None
-        if logits is not None:
-            lg = logits[t].float().masked_fill(~mask, float("-inf"))
-            probs = torch.softmax(lg, -1)
-        cpos = vis_pos[cur]
-        cands = []
-        for g in ghosts:
-            f = fts[1 + Nv + g]
-            h = math.atan2(float(f[0]), float(f[1])) % (2 * math.pi)
-            dxz = float(f[4]) * MAX_DIST * float(f[3])  # |d| cos(elevation)
-            yaw = head - h
-            cands.append([_r(cpos[0] - math.sin(yaw) * dxz), _r(cpos[2] - math.cos(yaw) * dxz), _r(h, 3),
-                          None if probs is None else _r(probs[1 + Nv + g], 3)])
-        node_to_cand = {1 + Nv + g: k + 1 for k, g in enumerate(ghosts)}
-        steps.append({"pos": [_r(v) for v in step_pos[t]], "heading": _r(head, 3), "dist": _r(d_step[t]),
+            d = sp[1] - sp[0]
+            if math.hypot(d[0], d[2]) > 0.2:
+                head = math.atan2(-d[0], -d[2]) + math.atan2(fts[0, a, 0], fts[0, a, 1])
+        head = _heading(fts[t], cur, vp, n_vis, head) if t > 0 else head % (2 * math.pi)
+        ghosts = (np.nonzero(mask[t, 1 + Nv:])[0] + 1 + Nv).tolist()
+        f = fts[t, ghosts]  # [G,7]
+        h = np.arctan2(f[:, 0], f[:, 1]) % (2 * math.pi)
+        dxz = f[:, 4] * MAX_DIST * f[:, 3]  # |d| cos(elevation)
+        cx, cz = sp[t, 0] - np.sin(head - h) * dxz, sp[t, 2] - np.cos(head - h) * dxz
+        p = probs[t, ghosts].round(3).tolist() if probs is not None else [None] * len(ghosts)
+        cands = [[round(float(a_), 2), round(float(b_), 2), round(float(c_), 3), q]
+                 for a_, b_, c_, q in zip(cx, cz, h, p)]
+        node_to_cand = {g: k + 1 for k, g in enumerate(ghosts)}
+        steps.append({"pos": [_r(v) for v in sp[t]], "heading": _r(head, 3), "dist": _r(d_step[t]),
                       "action": node_to_cand.get(a, 0), "expert": node_to_cand.get(x, 0),
-                      "p_stop": None if probs is None else _r(probs[0], 3), "cands": cands})
-    ref = E.ref[ds, : int(E.ref_len[ds])]
+                      "p_stop": None if probs is None else _r(probs[t, 0], 3), "cands": cands})
+    ref = E.ref[ds, : int(E.ref_len[ds])].tolist()
     return {
         "episode_id": ep.episode_id, "scene_id": ep.scene_id, "instruction": ep.instruction.instruction_text,
-        "start_distance": _r(shortest), "goal": [_r(v) for v in goal],
-        "reference": [[_r(v) for v in p] for p in ref],
-        "path": [[_r(p[0]), _r(p[1]), _r(p[2]), _r(d)] for p, d in zip(pts, d_path)],
-        "called_stop": not bool(t_ep["next", "truncated"].reshape(-1)[T - 1]),
+        "start_distance": _r(shortest), "goal": [_r(v) for v in E.goal[ds].tolist()],
+        "reference": [[_r(v) for v in q] for q in ref],
+        "path": [[_r(q[0]), _r(q[1]), _r(q[2]), _r(d)] for q, d in zip(pts.tolist(), d_path)],
+        "called_stop": not bool(get(("next", "truncated")).reshape(-1)[T - 1]),
         "steps": steps,
     }
 
