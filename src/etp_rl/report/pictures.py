@@ -7,6 +7,7 @@ the strips cost no evaluation time and are made only for the episodes the report
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,10 @@ def house_sim(config_yaml: str):
     from etp_rl.sim.house import HouseSim  # noqa: PLC0415
 
     c = env_config(OmegaConf.create(config_yaml).env)
-    return HouseSim(c.world, 1, make_sim_settings(c), renderer=c.sim.renderer)
+    # radius 0: the recorded poses are rounded to 1 cm, which may put one within the agent radius of a wall
+    # (the free-space check of reset); the pictures do not depend on the radius
+    settings = dataclasses.replace(make_sim_settings(c), agent_radius_m=0.0)
+    return HouseSim(c.world, 1, settings, renderer=c.sim.renderer)
 
 
 def house_map(sim, scene_id: str, path: Path, px_per_m: float = 36.0) -> list[float]:
@@ -86,6 +90,8 @@ def panorama_strip(sim, scene_id: str, steps: list[dict[str, Any]], path: Path) 
                 d.polygon([(x - 6, 0), (x + 6, 0), (x, 10)], fill=MARK_CHOSEN)
         if st["action"] == 0:
             d.rectangle([(0, 0), (W - 1, H - 1)], outline=MARK_CHOSEN, width=3)
+        d.rectangle([(3, 3), (19, 16)], fill=(17, 24, 39))
+        d.text((7, 4), str(len(rows) + 1), fill=(255, 255, 255))
         rows.append(np.asarray(img))
     path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(np.concatenate(rows, axis=0)).save(path, quality=82)

@@ -27,7 +27,9 @@ function sv(tag, attrs, text) {
 const fmt = (v, d = 3) => (v == null || Number.isNaN(v)) ? "–" : Number(v).toFixed(d);
 const fmtM = (label, v) => label === "steps" ? fmt(v, Number.isInteger(v) ? 0 : 2)
   : (label === "NE" || label === "PL") ? fmt(v, 2) : fmt(v, label === "SR" || label === "OSR" ? 0 : 3);
-const kindBadge = k => el("span", { class: "kind " + k, text: D.kinds[k] || k });
+const SHORT = { success: "success", missed_stop: "missed stop", stopped_early: "stopped early", never_near: "never near" };
+const kindBadge = (k, short) => el("span", { class: "kind " + k, title: D.kinds[k] || k,
+  text: short ? (SHORT[k] || k) : (D.kinds[k] || k) });
 
 // ---------------------------------------------------------------------------------------------- summary
 function renderSummary() {
@@ -122,7 +124,7 @@ function fillRows() {
     tr.replaceChildren(el("td", {}, e.id, r && r.pano ? el("span", { class: "cam", title: "has panorama strips", text: "pano" }) : null),
       el("td", { class: "instr", text: e.instr || "", title: e.instr || "" }));
     for (const m of TABLE_METRICS) tr.append(el("td", { "data-m": m, text: r ? fmtM(m, r.m[MI[m]]) : "–" }));
-    tr.append(el("td", {}, r ? kindBadge(r.kind) : ""));
+    tr.append(el("td", {}, r ? kindBadge(r.kind, true) : ""));
   }
   applyFilters(); sortRows();
 }
@@ -282,7 +284,7 @@ function drawMap(e) {
         svg.append(sv("circle", { cx: c[0], cy: c[1], r: (1.2 + 5 * Math.sqrt(p)) * u,
           fill: st.action === k + 1 ? "rgba(239,68,68,0.8)" : "rgba(245,158,11,0.55)",
           stroke: st.expert === k + 1 ? "#16a34a" : "none", "stroke-width": 0.8 * u }));
-        if (c[3] != null) svg.append(sv("text", { x: c[0] + 2 * u, y: c[1] - 2 * u, "font-size": 3.2 * u, fill: "#111827" }, c[3].toFixed(2)));
+        if (c[3] != null && c[3] >= 0.02) svg.append(sv("text", { x: c[0] + 2 * u, y: c[1] - 2 * u, "font-size": 3.2 * u, fill: "#111827" }, c[3].toFixed(2)));
       });
     }
     r.steps.forEach((st, t) => {
@@ -347,11 +349,13 @@ function probBars(st) {
     ...st.cands.map((c, k) => ["ghost " + (k + 1), c[3], st.action === k + 1, st.expert === k + 1])];
   if (items.every(i => i[1] == null)) { box.append(el("p", { class: "hint", text: "no action probabilities recorded (the policy writes no logits)" })); return box; }
   items.sort((a, b) => (b[1] || 0) - (a[1] || 0));
-  for (const [lab, p, chosen, expert] of items)
+  const top = items.filter((it, k) => k < 8 || it[2] || it[3]);  // the 8 most likely, the chosen and the expert's
+  for (const [lab, p, chosen, expert] of top)
     box.append(el("div", { class: "row" + (chosen ? " chosen" : "") + (expert ? " expert" : "") },
       el("span", { class: "lab", text: lab + (expert ? " (expert)" : "") }),
       el("span", { class: "track" }, el("div", { class: "fill", style: `width:${(100 * (p || 0)).toFixed(1)}%` })),
       el("span", { text: fmt(p, 3) })));
+  if (top.length < items.length) box.append(el("div", { class: "hint", text: `${items.length - top.length} more below ${fmt(top[top.length - 1][1], 3)}` }));
   return box;
 }
 
