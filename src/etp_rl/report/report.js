@@ -212,7 +212,8 @@ function renderPaired() {
   t.append(body);
   const cb = document.getElementById("paired-differ");
   const apply = () => { let n = 0; body.querySelectorAll("tr").forEach(tr => { tr.hidden = cb.checked && tr.dataset.differ !== "1"; n += !tr.hidden; });
-    document.getElementById("paired-count").textContent = `${n} of ${both.length} episodes`; };
+    document.getElementById("paired-count").textContent = `${n} of ${both.length} episodes` +
+      (n === 0 && cb.checked ? " (success is the same in every run on every episode)" : ""); };
   cb.addEventListener("change", apply); apply();
 }
 
