@@ -89,3 +89,15 @@ def test_a_1839_episode_page_stays_light(eval_runs, tmp_path):
 def test_not_an_eval_folder(tmp_path):
     with pytest.raises(FileNotFoundError, match="episodes.jsonl"):
         write_report([tmp_path])
+
+
+def test_pipeline_eval_folder_takes_the_parent_config(eval_runs, tmp_path):
+    """stage=pipeline evaluates into <run>/eval_<stage>/ with the config one level up."""
+    from etp_rl.report.load import load_run
+
+    sub = tmp_path / "eval_sft"
+    sub.mkdir()
+    for f in ("episodes.jsonl", "metrics.json", "info.json"):
+        shutil.copy(eval_runs[0] / f, sub / f)
+    (tmp_path / "config.yaml").write_text("env:\n  name: box\n")
+    assert load_run(sub).config == "env:\n  name: box\n"

@@ -32,7 +32,10 @@ def load_run(folder: str | Path, name: str | None = None) -> EvalRun:
         if not (folder / f).is_file():
             raise FileNotFoundError(f"{folder / f} not found: a report needs a stage=eval folder "
                                     "(episodes.jsonl, metrics.json, info.json)")
-    info_f, cfg_f = folder / "info.json", folder / "config.yaml"
+    info_f = folder / "info.json"
+    # the run's config: the folder's, else its parent's (stage=pipeline evaluates into <run>/eval_<stage>/)
+    cfg_f = next((f for f in (folder / "config.yaml", folder.parent / "config.yaml") if f.is_file()),
+                 folder / "config.yaml")
     return EvalRun(
         name=name or folder.name, folder=folder,
         metrics=json.loads((folder / "metrics.json").read_text()),
