@@ -36,3 +36,33 @@ def test_trace_matches_episodes_and_geometry(eval_runs):
                 assert math.hypot(c[0] - nxt[0], c[1] - nxt[2]) < 0.5  # the controller stops a step off
                 moved += 1
     assert moved > 0
+
+
+def test_resumed_evaluation_appends_to_the_trace(tmp_path, monkeypatch):
+    from _box_world import box_cfg
+
+    from etp_rl.report import TraceWriter
+    from etp_rl.train import run_stage
+
+    args = ("eval.policy=expert", "eval.num_envs=4", "eval.split=val_unseen", "eval.report=false")
+    orig, written = TraceWriter.__call__, []
+
+    def dies_at_the_4th(self, row, traj, env):  # killed before the 4th episode is written anywhere
+        if len(written) == 3:
+            raise KeyboardInterrupt
+        written.append(row["episode_id"])
+        orig(self, row, traj, env)
+
+    with monkeypatch.context() as m:
+        m.setattr(TraceWriter, "__call__", dies_at_the_4th)
+        with pytest.raises(KeyboardInterrupt):
+            run_stage(box_cfg("eval", tmp_path, *args))
+    assert [t["episode_id"] for t in read_jsonl(tmp_path / "trace.jsonl")] == written
+    run_stage(box_cfg("eval", tmp_path, *args, "resume=true"))
+    traces = read_jsonl(tmp_path / "trace.jsonl")
+    assert sorted(t["episode_id"] for t in traces) == sorted(r["episode_id"]
+                                                             for r in read_jsonl(tmp_path / "episodes.jsonl"))
+    assert len(traces) == 8
+    assert all(t["steps"][0]["p_stop"] is None for t in traces)  # the expert writes no logits
+    run_stage(box_cfg("eval", tmp_path, *args))  # a fresh (not resumed) evaluation starts a new trace
+    assert len(read_jsonl(tmp_path / "trace.jsonl")) == 8
