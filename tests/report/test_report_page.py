@@ -101,3 +101,14 @@ def test_pipeline_eval_folder_takes_the_parent_config(eval_runs, tmp_path):
         shutil.copy(eval_runs[0] / f, sub / f)
     (tmp_path / "config.yaml").write_text("env:\n  name: box\n")
     assert load_run(sub).config == "env:\n  name: box\n"
+
+
+def test_non_finite_numbers_become_null(eval_runs, tmp_path):
+    """An unreachable goal's distance is infinite in trace.jsonl; the page's JSON has null there."""
+    run = tmp_path / "inf"
+    shutil.copytree(eval_runs[0], run)
+    traces = read_jsonl(run / "trace.jsonl")
+    traces[0]["path"][-1][3] = float("inf")
+    (run / "trace.jsonl").write_text("".join(json.dumps(t) + "\n" for t in traces))
+    data = page_data(write_report([run]))
+    assert data["episodes"][0]["runs"][0]["path"][-1][2] is None

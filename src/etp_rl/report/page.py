@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -127,9 +128,21 @@ def build_data(runs: list[EvalRun], files: Path, *, panoramas: int = 24) -> dict
     }
 
 
+def _finite(x: Any) -> Any:
+    """``x`` with every NaN / infinity (an unreachable goal's distance, an empty run's mean) as None: JSON has
+    neither."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
 def _inline(data: dict[str, Any]) -> str:
     """JSON safe inside a ``<script>`` element."""
-    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    return json.dumps(_finite(data), separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
 
 
 def write_report(folders: list[str | Path], *, out: str | Path | None = None, names: list[str] | None = None,
