@@ -185,7 +185,7 @@ def test_set_keys_round_trip_and_errors():
     with pytest.raises(ValueError):
         loss.set_keys(not_a_key="x")
     with pytest.raises(ValueError, match="time index"):
-        GRPOLoss(actor)(data[data["collector", "mask"]])  # flat, no step_count
+        GRPOLoss(actor, aggregation="step_then_time")(data[data["collector", "mask"]])  # flat, no step_count
     bad = data.clone()
     bad["action_mask"][0, 0] = False  # a valid step with no legal action
     with pytest.raises(ValueError, match="all-False"):

@@ -21,9 +21,18 @@ class GRPOLossConfig:
     """β, reference 0.04 (launch scripts; yaml said 0.01). TRL: ``beta``."""
     kl_estimator: str = "k3_taken"
     """k3_taken (reference: k3 at the taken action) | exact (full categorical KL over legal actions)."""
-    aggregation: str = "step_then_time"
-    """step_then_time (reference §8.3) | step_mean | trajectory_mean."""
+    aggregation: str = "step_mean"
+    """step_mean | trajectory_mean | step_then_time (reference §8.3; rft/default.yaml and rft/reference.yaml
+    select it) | none."""
     entropy_coeff: float = 0.0
+    samples_mc_entropy: int = 1
+    """Monte-Carlo samples for an entropy without closed form."""
+    kl_mask_threshold: float | None = None
+    """Per-step trust region: drop steps with 0.5 (log pi - log pi_old)^2 above it; null = off."""
+    kl_to_inference_coeff: float | None = None
+    """k3 KL towards the sampling policy; null = off."""
+    reduction: str | None = None
+    """mean (null) | sum | none."""
 
 
 @dataclass
@@ -35,6 +44,8 @@ class AdvantageConfig:
     unbiased_std: bool = False
     """Reference: population std (ddof 0)."""
     eps: float = 1e-8
+    reward_to_go: bool = False
+    """Per-step group-relative reward-to-go instead of one advantage per trajectory (reference: False)."""
 
 
 @dataclass

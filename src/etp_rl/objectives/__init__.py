@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from .group_advantage import GroupAdvantage, GroupAdvantageOutput, GroupAdvantageTransform, group_advantage
-from .grpo import GRPOLoss
+from .grpo import DAPO, CISPOLoss, DAPOLoss, GRPOLoss
 
 __all__ = [
+    "CISPOLoss",
+    "DAPO",
+    "DAPOLoss",
     "GRPOLoss",
     "GroupAdvantage",
     "GroupAdvantageOutput",

@@ -114,8 +114,19 @@ def group_advantage(
         )
     if scale_rewards not in ("group", "batch", "none"):
         raise ValueError(f"scale_rewards must be 'group', 'batch' or 'none', got {scale_rewards!r}.")
+    if group_id.is_floating_point() or group_id.is_complex():
+        raise TypeError(
+            f"group_id has dtype {group_id.dtype}; group ids must be integers (equal ids form a group, and float "
+            "ids that differ by rounding would silently split a group). Convert them, e.g. group_id.long()."
+        )
     if returns.is_floating_point() is False:
         returns = returns.float()
+    bad = ~torch.isfinite(returns)
+    if bool(bad.any()):
+        raise ValueError(
+            f"{int(bad.sum())} of {returns.numel()} returns are NaN or infinite (e.g. trajectory {int(bad.nonzero()[0])}); "
+            "the group advantage of their whole group would be NaN. Check the rewards."
+        )
     _, inv, counts = torch.unique(group_id, return_inverse=True, return_counts=True)
     if group_size is not None and bool((counts != group_size).any()):
         bad = torch.unique(group_id)[counts != group_size].tolist()[:10]
@@ -164,8 +175,19 @@ class GroupAdvantage(TensorDictModuleBase):
     TorchRL's ``ClipPPOLoss`` expects). With ``drop_zero_std_groups`` the members of all-equal groups
     are removed from the output. The input is not modified; a new TensorDict is returned.
 
+    With ``reward_to_go=True`` (padded layout only) each step gets its own advantage, a
+    group-relative reward-to-go: ``G_{i,t}`` = sum of trajectory i's valid rewards from step t on,
+    normalised (``scale_rewards``) over the members of i's group still running at step t —
+    :func:`group_advantage` with the pair (group, t) as the group. The baseline depends only on the
+    group's start state and t, not on the action, so the gradient stays unbiased, and a step is no
+    longer credited with the rewards before it: far lower variance on long dense-reward episodes
+    (continuous control) than one return per trajectory. A step reached by a single member of its
+    group gets 0. Groups are still dropped (``drop_zero_std_groups``) by their whole returns.
+
     Keyword Args:
         scale_rewards, drop_zero_std_groups, unbiased_std, eps, group_size: see :func:`group_advantage`.
+        reward_to_go: per-step group-relative reward-to-go (above) instead of one advantage per
+            trajectory (the reference). Needs per-step rewards at ``reward_key``.
         group_id_key: default ``"group_id"``.
         returns_key: default ``"episode_return"``.
         reward_key: default ``("next", "reward")``.
@@ -197,6 +219,7 @@ class GroupAdvantage(TensorDictModuleBase):
         unbiased_std: bool = False,
         eps: float = 1e-8,
         group_size: int | None = None,
+        reward_to_go: bool = False,
         group_id_key: NestedKey = "group_id",
         returns_key: NestedKey = "episode_return",
         reward_key: NestedKey = ("next", "reward"),
@@ -212,6 +235,7 @@ class GroupAdvantage(TensorDictModuleBase):
         self.unbiased_std = unbiased_std
         self.eps = eps
         self.group_size = group_size
+        self.reward_to_go = reward_to_go
         self.group_id_key = group_id_key
         self.returns_key = returns_key
         self.reward_key = reward_key
@@ -282,6 +306,24 @@ class GroupAdvantage(TensorDictModuleBase):
             raise ValueError(f"{self.group_id_key!r} is not constant within a trajectory ({self.traj_ids_key!r}).")
         return inv, returns, group
 
+    def _reward_to_go(self, td: TensorDictBase, group: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Per-step group-relative reward-to-go ``[*B]`` (0 on invalid steps); padded layout only."""
+        if td.ndim < 2:
+            raise ValueError(
+                "reward_to_go=True needs the padded [N, T] layout (time = last batch dim), as group_rollout "
+                "returns it; a flat batch has no aligned time steps across a group's members."
+            )
+        reward = self._per_step(td, self.reward_key)
+        if reward is None:
+            raise KeyError(f"reward_to_go=True needs per-step rewards at {self.reward_key!r}.")
+        reward = torch.where(valid, reward.float(), torch.zeros((), dtype=torch.float32, device=reward.device))
+        to_go = reward.flip(-1).cumsum(-1).flip(-1)  # [*B]: sum of the rewards from t on
+        t = torch.arange(td.shape[-1], device=reward.device).expand(td.shape)
+        _, cell = torch.unique(torch.stack([group[valid], t[valid]], -1), dim=0, return_inverse=True)
+        out = group_advantage(to_go[valid], cell, scale_rewards=self.scale_rewards, unbiased_std=self.unbiased_std,
+                              eps=self.eps)
+        return torch.zeros_like(to_go).masked_scatter(valid, out.advantage)
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Return a copy of ``tensordict`` with ``advantage_key`` ``[*batch, 1]`` (rows dropped if asked)."""
         traj_index, returns, group = self._trajectories(tensordict)
@@ -296,7 +338,10 @@ class GroupAdvantage(TensorDictModuleBase):
         )
         self.frac_reward_zero_std = out.zero_std.float().mean().detach()
         safe = traj_index.clamp_min(0)
-        adv = torch.where(traj_index >= 0, out.advantage[safe], torch.zeros((), dtype=out.advantage.dtype))
+        if self.reward_to_go:
+            adv = self._reward_to_go(tensordict, group[safe], traj_index >= 0)
+        else:
+            adv = torch.where(traj_index >= 0, out.advantage[safe], torch.zeros((), dtype=out.advantage.dtype))
         td = tensordict.copy()
         td.set(self.advantage_key, adv.unsqueeze(-1))
         if self.drop_zero_std_groups and not bool(out.keep.all()):

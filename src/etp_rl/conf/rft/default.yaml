@@ -2,3 +2,5 @@
 defaults:
   - base_rft
   - _self_
+loss:
+  aggregation: step_then_time   # the reference (spec etpr1_reference §8.3); the library default is step_mean

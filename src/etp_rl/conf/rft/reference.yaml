@@ -4,3 +4,5 @@ defaults:
   - _self_
 num_iters: 500
 num_groups: 32
+loss:
+  aggregation: step_then_time   # the reference (spec etpr1_reference §8.3); the library default is step_mean
