@@ -68,7 +68,8 @@ def run(seed: int, args: argparse.Namespace) -> list[tuple[int, float]]:
     torch.manual_seed(seed)
     actor = make_actor(env, args.init_log_std)
     rollouts = GroupRollout(env, actor, group_size=args.group_size, max_steps=MAX_STEPS, seed=seed * 10**5)
-    advantage = GroupAdvantage(group_size=args.group_size, reward_to_go=not args.episode_advantage)
+    advantage = (GroupAdvantage(group_size=args.group_size) if args.episode_advantage else
+                 GroupAdvantage(group_size=args.group_size, reward_to_go=True, gamma=args.gamma))
     loss = GRPOLoss(actor, kl_to_ref_coeff=args.beta, aggregation=args.aggregation, clip_epsilon=0.2)
     optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
 
@@ -81,11 +82,12 @@ def run(seed: int, args: argparse.Namespace) -> list[tuple[int, float]]:
     for it in range(args.iters):
         batch = advantage(rollouts.rollout())
         loss.compute_ref_log_prob(batch)
-        for _ in range(args.epochs):
-            out = loss(batch)
-            optim.zero_grad()
-            sum(v for k, v in out.items() if k.startswith("loss_")).backward()
-            optim.step()
+        for _ in range(args.epochs):  # an epoch = one pass over the batch in `minibatches` gradient steps
+            for rows in torch.randperm(B).chunk(args.minibatches):  # minibatches of whole trajectories
+                out = loss(batch[rows])
+                optim.zero_grad()
+                sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+                optim.step()
         curve.append((rollouts.env_steps, greedy_return()))
         print(f"  seed {seed} it {it + 1}: greedy {curve[-1][1]:.0f}, sampled "
               f"{float(batch['episode_return'][:, 0].mean()):.0f}, std {float(actor.module[0].module.log_std.detach().exp()[0]):.2f}",
@@ -122,12 +124,14 @@ def plot(summary: dict, path: Path) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--iters", type=int, default=40)
-    p.add_argument("--group-size", type=int, default=16)
-    p.add_argument("--num-groups", type=int, default=8)
-    p.add_argument("--epochs", type=int, default=4)
+    p.add_argument("--iters", type=int, default=20)
+    p.add_argument("--group-size", type=int, default=8)
+    p.add_argument("--num-groups", type=int, default=16)
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--minibatches", type=int, default=8)
+    p.add_argument("--gamma", type=float, default=0.95)
     p.add_argument("--beta", type=float, default=0.0)
-    p.add_argument("--lr", type=float, default=3e-3)
+    p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--init-log-std", type=float, default=0.0)
     p.add_argument("--aggregation", default="step_mean")
     p.add_argument("--episode-advantage", action="store_true",

@@ -8,7 +8,8 @@ from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.objectives.llm import MCAdvantage
 
-from etp_rl.objectives import GroupAdvantage, GroupAdvantageTransform, group_advantage
+from etp_rl.collectors import flatten_trajectories
+from etp_rl.objectives import GroupAdvantage, GroupAdvantageTransform, GRPOLoss, group_advantage
 
 
 def test_known_answer_population_std():
@@ -138,6 +139,96 @@ def test_parity_with_torchrl_mcadvantage_unbiased():
         if out is not None:
             got.append(out["advantage"].reshape(G, T)[:, 0])
     torch.testing.assert_close(torch.cat(got), ours.advantage, rtol=1e-5, atol=1e-6)
+
+
+def test_float_group_ids_and_nan_returns_raise():
+    with pytest.raises(TypeError, match=r"group ids must be integers.*long\(\)"):
+        group_advantage(torch.ones(4), torch.tensor([0.0, 0.0, 1.0, 1.0]))
+    td = _padded_batch()
+    td["group_id"] = td["group_id"].float()
+    with pytest.raises(TypeError, match="float32"):
+        GroupAdvantage()(td)
+    with pytest.raises(ValueError, match=r"1 of 4 returns are NaN.*trajectory 2"):
+        group_advantage(torch.tensor([1.0, 2.0, float("nan"), 0.0]), torch.tensor([0, 0, 1, 1]))
+    td = _padded_batch()
+    td["next", "reward"][0, 1] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        GroupAdvantage()(td)
+    td["next", "reward"][0, 1] = 1.0
+    td["next", "reward"][1, 2] = float("nan")  # on padding: ignored
+    assert torch.isfinite(GroupAdvantage()(td)["advantage"]).all()
+
+
+def _to_go_reference(td: TensorDict, gamma: float) -> torch.Tensor:
+    """Loops: G_{i,t} normalised over the members of i's group valid at t (population std, eps 1e-8)."""
+    mask, r, gid = td["collector", "mask"], td["next", "reward"][..., 0], td["group_id"]
+    N, T = mask.shape
+    G = torch.zeros(N, T)
+    for i in range(N):
+        for t in range(T):
+            if mask[i, t]:
+                G[i, t] = sum(gamma ** (k - t) * r[i, k] for k in range(t, T) if mask[i, k])
+    adv = torch.zeros(N, T)
+    for i in range(N):
+        for t in range(T):
+            if not mask[i, t]:
+                continue
+            peers = torch.stack([G[j, t] for j in range(N) if mask[j, t] and gid[j, t] == gid[i, t]])
+            if peers.max() == peers.min():
+                continue
+            adv[i, t] = (G[i, t] - peers.mean()) / (peers.std(unbiased=False) + 1e-8)
+    return adv
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_reward_to_go_matches_loops(gamma):
+    g = torch.Generator().manual_seed(3)
+    N, T = 6, 5
+    lengths = torch.tensor([5, 3, 5, 4, 2, 5])
+    mask = torch.arange(T)[None] < lengths[:, None]
+    td = TensorDict(group_id=torch.tensor([0, 0, 0, 1, 1, 1])[:, None].expand(N, T),
+                    collector=TensorDict(mask=mask, batch_size=[N, T]),
+                    next=TensorDict(reward=torch.where(mask, torch.rand(N, T, generator=g), 99.0).unsqueeze(-1),
+                                    batch_size=[N, T]), batch_size=[N, T])
+    out = GroupAdvantage(reward_to_go=True, gamma=gamma, group_size=3)(td)
+    torch.testing.assert_close(out["advantage"][..., 0], _to_go_reference(td, gamma), rtol=1e-5, atol=1e-5)
+    assert (out["advantage"][~mask] == 0).all()
+    with pytest.raises(ValueError, match="padded"):
+        GroupAdvantage(reward_to_go=True)(td[mask].set(("collector", "traj_ids"), torch.arange(int(mask.sum()))))
+    with pytest.raises(ValueError, match="reward_to_go=True"):
+        GroupAdvantage(gamma=0.9)
+
+
+def test_mcadvantage_bridge_feeds_grpo_loss():
+    """flatten_trajectories -> TorchRL's MCAdvantage in a replay buffer -> GRPOLoss, as GroupAdvantage would."""
+    from _objectives_common import make_categorical_actor
+
+    actor = make_categorical_actor()
+    td = _padded_batch()
+    td["obs"] = torch.randn(4, 3, 5, generator=torch.Generator().manual_seed(0))
+    td["next", "done"] = torch.zeros(4, 3, 1, dtype=torch.bool)  # cut at max_steps: never done
+    with torch.no_grad():
+        td = actor(td)
+    flat = flatten_trajectories(td)
+    assert flat.shape == (int(td["collector", "mask"].sum()),)
+    assert flat["next", "done"][..., 0].tolist() == [False, False, True, False, True, True, False, False, True]
+    rb = ReplayBuffer(storage=LazyTensorStorage(32),
+                      transform=MCAdvantage(grpo_size=2, prompt_key="group_id", trajectory_return="sum"))
+    rb.extend(flat)
+    sampled = rb[:]
+    sampled = sampled[torch.argsort(sampled["collector", "traj_ids"], stable=True)]  # MCAdvantage writes by group
+    ours = GroupAdvantage(unbiased_std=True, eps=0.0)(td)
+    torch.testing.assert_close(sampled["advantage"].reshape(-1), ours["advantage"][td["collector", "mask"]].reshape(-1))
+    loss = GRPOLoss(actor, aggregation="trajectory_mean")
+    torch.testing.assert_close(loss(sampled)["loss_objective"], loss(ours)["loss_objective"])
+
+
+def test_docstring_examples():
+    import doctest
+    import sys
+
+    res = doctest.testmod(sys.modules["etp_rl.objectives.group_advantage"], optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert res.attempted > 3 and res.failed == 0
 
 
 if __name__ == "__main__":

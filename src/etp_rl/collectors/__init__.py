@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from .group_rollout import GroupRollout, group_rollout
+from .group_rollout import GroupRollout, flatten_trajectories, group_rollout
 
-__all__ = ["GroupRollout", "group_rollout"]
+__all__ = ["GroupRollout", "flatten_trajectories", "group_rollout"]

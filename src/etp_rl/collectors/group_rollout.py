@@ -29,7 +29,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, ExplorationType, GymLikeEnv, TransformedEnv, set_exploration_type
 from torchrl.envs.batched_envs import BatchedEnvBase
 
-__all__ = ["GroupRollout", "group_rollout"]
+__all__ = ["GroupRollout", "flatten_trajectories", "group_rollout"]
 
 logger = logging.getLogger(__name__)
 
@@ -130,6 +130,49 @@ def group_rollout(
     data.set(("collector", "mask"), valid)
     data.set(returns_key, episode_return.expand_as(reward).clone())
     return data
+
+
+def flatten_trajectories(batch: TensorDictBase, *, mask_key: NestedKey = ("collector", "mask"),
+                         done_key: NestedKey = ("next", "done")) -> TensorDictBase:
+    """The valid steps of a padded ``[B, T]`` batch as a flat ``[M]`` one, trajectory after trajectory.
+
+    ``done_key`` is set True at each trajectory's last valid step (also for trajectories cut at
+    ``max_steps``), so consumers that split on done see whole trajectories: this is the bridge to
+    TorchRL's ``MCAdvantage`` (``torchrl.objectives.llm``), a replay-buffer transform that needs
+    completed trajectories, e.g.
+    ``ReplayBuffer(..., transform=MCAdvantage(grpo_size=G, prompt_key="group_id", trajectory_return="sum"))``
+    then ``rb.extend(flatten_trajectories(batch))``. ``("collector", "traj_ids")`` and ``group_id`` travel
+    with the steps, so ``GRPOLoss(aggregation="trajectory_mean")`` still sees trajectories.
+
+    Args:
+        batch: ``[B, T]`` with ``mask_key`` ``[B, T]`` (as :func:`group_rollout` returns it).
+
+    Returns:
+        ``[M]`` with ``M = mask.sum()``; the input is not modified.
+    """
+    if batch.ndim != 2:
+        raise ValueError(f"flatten_trajectories needs a padded [B, T] batch; got batch_size {tuple(batch.shape)}.")
+    mask = batch.get(mask_key, None)
+    if mask is None:
+        raise KeyError(f"flatten_trajectories needs the validity mask {mask_key!r} (group_rollout writes it).")
+    while mask.ndim > 2:
+        mask = mask.squeeze(-1)
+    mask = mask.bool()
+    last = torch.zeros_like(mask)
+    lengths = mask.sum(-1)
+    rows = (lengths > 0).nonzero().squeeze(-1)
+    last[rows, (mask.long().cumsum(-1)).argmax(-1)[rows]] = True  # first index reaching the count
+    flat = batch[mask]  # row-major: trajectory after trajectory, in time order
+    done = flat.get(done_key, None)
+    end = last[mask]
+    if done is None:
+        done = end
+    else:
+        done = done.clone()
+        end = end.reshape(*end.shape, *([1] * (done.ndim - end.ndim))).expand_as(done)
+        done = done | end
+    flat.set(done_key, done)
+    return flat
 
 
 class GroupRollout:

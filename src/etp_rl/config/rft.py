@@ -46,6 +46,8 @@ class AdvantageConfig:
     eps: float = 1e-8
     reward_to_go: bool = False
     """Per-step group-relative reward-to-go instead of one advantage per trajectory (reference: False)."""
+    gamma: float = 1.0
+    """Discount of the reward-to-go (only with reward_to_go)."""
 
 
 @dataclass

@@ -6,8 +6,8 @@ from .group_advantage import GroupAdvantage, GroupAdvantageOutput, GroupAdvantag
 from .grpo import DAPO, CISPOLoss, DAPOLoss, GRPOLoss
 
 __all__ = [
-    "CISPOLoss",
     "DAPO",
+    "CISPOLoss",
     "DAPOLoss",
     "GRPOLoss",
     "GroupAdvantage",

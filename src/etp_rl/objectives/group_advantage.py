@@ -188,6 +188,8 @@ class GroupAdvantage(TensorDictModuleBase):
         scale_rewards, drop_zero_std_groups, unbiased_std, eps, group_size: see :func:`group_advantage`.
         reward_to_go: per-step group-relative reward-to-go (above) instead of one advantage per
             trajectory (the reference). Needs per-step rewards at ``reward_key``.
+        gamma: discount of the reward-to-go, ``G_{i,t} = sum_k gamma^k r_{i,t+k}`` (1 = undiscounted);
+            only with ``reward_to_go``.
         group_id_key: default ``"group_id"``.
         returns_key: default ``"episode_return"``.
         reward_key: default ``("next", "reward")``.
@@ -220,6 +222,7 @@ class GroupAdvantage(TensorDictModuleBase):
         eps: float = 1e-8,
         group_size: int | None = None,
         reward_to_go: bool = False,
+        gamma: float = 1.0,
         group_id_key: NestedKey = "group_id",
         returns_key: NestedKey = "episode_return",
         reward_key: NestedKey = ("next", "reward"),
@@ -236,6 +239,11 @@ class GroupAdvantage(TensorDictModuleBase):
         self.eps = eps
         self.group_size = group_size
         self.reward_to_go = reward_to_go
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}.")
+        if gamma != 1.0 and not reward_to_go:
+            raise ValueError("gamma discounts the reward-to-go; it needs reward_to_go=True.")
+        self.gamma = gamma
         self.group_id_key = group_id_key
         self.returns_key = returns_key
         self.reward_key = reward_key
@@ -317,7 +325,13 @@ class GroupAdvantage(TensorDictModuleBase):
         if reward is None:
             raise KeyError(f"reward_to_go=True needs per-step rewards at {self.reward_key!r}.")
         reward = torch.where(valid, reward.float(), torch.zeros((), dtype=torch.float32, device=reward.device))
-        to_go = reward.flip(-1).cumsum(-1).flip(-1)  # [*B]: sum of the rewards from t on
+        if self.gamma == 1.0:
+            to_go = reward.flip(-1).cumsum(-1).flip(-1)  # [*B]: sum of the rewards from t on
+        else:  # G_t = sum_j gamma^(j - t) r_j over j >= t, as one matmul with a [T, T] upper-triangular matrix
+            idx = torch.arange(td.shape[-1], device=reward.device)
+            lag = (idx[None, :] - idx[:, None]).to(reward.dtype)
+            discount = torch.where(lag >= 0, self.gamma**lag.clamp_min(0), torch.zeros((), dtype=reward.dtype))
+            to_go = reward @ discount.T
         t = torch.arange(td.shape[-1], device=reward.device).expand(td.shape)
         _, cell = torch.unique(torch.stack([group[valid], t[valid]], -1), dim=0, return_inverse=True)
         out = group_advantage(to_go[valid], cell, scale_rewards=self.scale_rewards, unbiased_std=self.unbiased_std,

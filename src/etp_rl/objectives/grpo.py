@@ -25,7 +25,7 @@ from torch import nn
 from torchrl.modules.distributions.utils import composite_entropy, has_analytic_entropy, sample_and_log_prob
 from torchrl.objectives import LossModule
 
-__all__ = ["CISPOLoss", "DAPO", "DAPOLoss", "GRPOLoss"]
+__all__ = ["DAPO", "CISPOLoss", "DAPOLoss", "GRPOLoss"]
 
 logger = logging.getLogger(__name__)
 
