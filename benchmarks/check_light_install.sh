@@ -12,6 +12,7 @@ trap 'rm -rf "$VENV"' EXIT
 "$VENV/bin/pip" freeze | sort > "$VENV/before.txt"
 "$VENV/bin/pip" install -q --no-cache-dir "$ROOT/packaging/etp-rl-grpo"
 "$VENV/bin/pip" freeze | sort > "$VENV/after.txt"
+echo "the venv before it: $(tr "\n" " " < "$VENV/before.txt")"
 echo "packages the light install added:"
 comm -13 "$VENV/before.txt" "$VENV/after.txt"
 echo "installed files:"
@@ -54,6 +55,6 @@ for cls in (GRPOLoss, DAPOLoss, CISPOLoss):
         loss.compute_ref_log_prob(td)
     out = loss(td)
     sum(v for k, v in out.items() if k.startswith("loss_")).backward()
-    print(cls.__name__, {k: round(float(v), 4) for k, v in out.items() if k.startswith("loss_")})
+    print(cls.__name__, {k: round(float(v.detach()), 4) for k, v in out.items() if k.startswith("loss_")})
 print("light install OK:", etp_rl.__file__)
 PY

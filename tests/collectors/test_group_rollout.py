@@ -12,7 +12,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, ExplorationType, GymEnv, GymWrapper, SerialEnv
 from torchrl.modules import ProbabilisticActor
 
-from etp_rl.collectors import GroupRollout, group_rollout
+from etp_rl.collectors import GroupRollout, flatten_trajectories, group_rollout
 from etp_rl.objectives import GroupAdvantage
 
 torch.set_num_threads(1)
@@ -69,6 +69,22 @@ def test_episode_id_mode_groups_masks_and_returns():
     assert torch.isfinite(adv).all()
     short = group_rollout(env, None, torch.tensor([0, 1, 2]), group_size=2, max_steps=2)
     assert short.shape[1] == 2 and short["collector", "mask"].all()  # cut at max_steps: last step valid
+    with pytest.raises(TypeError, match="must be integers"):
+        group_rollout(env, None, torch.tensor([10.0, 11.5, 12.0]), group_size=2, max_steps=10)
+
+
+def test_flatten_trajectories_marks_every_trajectory_end():
+    env = IdEnv(6)
+    data = group_rollout(env, None, torch.tensor([10, 11, 12]), group_size=2, max_steps=3)  # id 11 (4 steps): cut at 3
+    flat = flatten_trajectories(data)
+    valid = data["collector", "mask"]
+    assert flat.shape == (int(valid.sum()),)
+    ids = flat["collector", "traj_ids"]
+    assert (ids[1:] >= ids[:-1]).all()  # trajectory after trajectory
+    done = flat["next", "done"][..., 0]
+    ends = torch.cat([ids[1:] != ids[:-1], torch.tensor([True])])
+    assert torch.equal(done, ends)  # one done per trajectory, at its last step, cut ones included
+    assert not data["next", "done"][2, 2]  # the input is not modified (group 11 was cut at 3 steps, not done)
 
 
 def test_group_rollout_iterates_fresh_groups_and_counts_steps():

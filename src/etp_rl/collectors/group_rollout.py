@@ -89,7 +89,13 @@ def group_rollout(
     """
     if len(env.batch_size) != 1:
         raise ValueError(f"group_rollout needs an env batched over one dim [B]; got batch_size {tuple(env.batch_size)}.")
-    group_ids = torch.as_tensor(group_ids, dtype=torch.int64).reshape(-1)
+    group_ids = torch.as_tensor(group_ids)
+    if group_ids.is_floating_point() or group_ids.dtype == torch.bool:
+        raise TypeError(
+            f"group_ids has dtype {group_ids.dtype}; group ids must be integers (they become episode ids or seeds, "
+            "and a float id would be truncated). Convert them, e.g. group_ids.long()."
+        )
+    group_ids = group_ids.to(torch.int64).reshape(-1)
     num_slots = env.batch_size[0]
     if group_ids.numel() * group_size != num_slots:
         raise ValueError(
