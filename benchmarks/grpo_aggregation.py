@@ -11,7 +11,7 @@ from the best greedy return so far (a collapse shows as a large drop).
 
     python benchmarks/grpo_aggregation.py                          # 5 seeds, CartPole-v1 + Acrobot-v1
     python benchmarks/grpo_aggregation.py --tasks Acrobot-v1 --seeds 0 --iters 3   # quick look
-    python benchmarks/grpo_aggregation.py --summary benchmarks/figures/grpo_aggregation.json  # table again
+    python benchmarks/grpo_aggregation.py --summary benchmarks/figures/grpo_aggregation.json  # table + plot again
 
 The JSON is rewritten after every run, so an interrupted study keeps what it finished.
 """
@@ -163,12 +163,21 @@ def main() -> None:
     p.add_argument("--beta", type=float, default=0.04)
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--out", default="benchmarks/figures/grpo_aggregation")
-    p.add_argument("--summary", default=None, help="print the table and plot of a saved JSON, then exit")
+    p.add_argument("--summary", nargs="+", default=None,
+                   help="print the table and plot of saved JSONs (merged into --out when several), then exit")
     args = p.parse_args()
-    if args.summary:
-        saved = json.loads(Path(args.summary).read_text())
-        print_table(saved["curves"])
-        plot(saved["curves"], Path(args.summary).with_suffix(".png"))
+    if args.summary:  # several JSONs (e.g. seeds run in separate processes) are merged into the first name + .merged
+        curves: dict = {}
+        for path in args.summary:
+            for task, per_agg in json.loads(Path(path).read_text())["curves"].items():
+                for agg, per_seed in per_agg.items():
+                    curves.setdefault(task, {}).setdefault(agg, {}).update(per_seed)
+        out = Path(args.out)
+        if len(args.summary) > 1:
+            out.with_suffix(".json").write_text(json.dumps({"args": vars(args), "sources": args.summary,
+                                                            "curves": curves}, indent=1))
+        print_table(curves)
+        plot(curves, out.with_suffix(".png"))
         return
     torch.set_num_threads(1)
     out = Path(args.out)

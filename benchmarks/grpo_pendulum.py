@@ -113,8 +113,9 @@ def plot(summary: dict, path: Path) -> None:
             label=f"GRPOLoss + GroupRollout, mean of {len(runs)} seeds")
     ax.set_xlabel("training env steps")
     ax.set_ylabel("greedy return (8 fixed starts)")
-    ax.set_title(f"{TASK}, TanhNormal, critic-free GRPO: G={a['group_size']}, {a['num_groups']} groups/iter, "
-                 f"mu={a['epochs']}, beta={a['beta']}, lr={a['lr']}", fontsize=9)
+    adv = "one advantage per trajectory" if a["episode_advantage"] else f"reward-to-go, gamma={a['gamma']}"
+    ax.set_title(f"{TASK}, TanhNormal, critic-free GRPO ({adv}): G={a['group_size']}, {a['num_groups']} groups/iter,\n"
+                 f"{a['epochs']} epochs x {a['minibatches']} minibatches, beta={a['beta']}, lr={a['lr']}", fontsize=9)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
