@@ -168,13 +168,14 @@ def main() -> None:
     args = p.parse_args()
     if args.summary:  # several JSONs (e.g. seeds run in separate processes) are merged into the first name + .merged
         curves: dict = {}
+        run_args = json.loads(Path(args.summary[0]).read_text())["args"]  # the runs' settings (seeds differ)
         for path in args.summary:
             for task, per_agg in json.loads(Path(path).read_text())["curves"].items():
                 for agg, per_seed in per_agg.items():
                     curves.setdefault(task, {}).setdefault(agg, {}).update(per_seed)
         out = Path(args.out)
         if len(args.summary) > 1:
-            out.with_suffix(".json").write_text(json.dumps({"args": vars(args), "sources": args.summary,
+            out.with_suffix(".json").write_text(json.dumps({"args": run_args, "sources": args.summary,
                                                             "curves": curves}, indent=1))
         print_table(curves)
         plot(curves, out.with_suffix(".png"))
