@@ -504,7 +504,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if args.keep_freed_memory:
-        from etp_rl.models import keep_freed_cpu_memory
+        from etp_rl.runtime import keep_freed_cpu_memory
 
         assert keep_freed_cpu_memory(), "mallopt refused"
     out = {"machine": {"cpu": platform.processor() or platform.machine(), "threads": args.threads,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from etp_rl.sim.house.generator import _assemble
+from etp_rl.sim.house.house_generator import _assemble
 from etp_rl.sim.house.layout import Door, HouseObject, Room, _cut_door, _wall_boxes, _wall_pieces
 
 

@@ -16,8 +16,8 @@ from etp_rl.data.vlnce_files import load_split
 from etp_rl.paths import envs_root
 from etp_rl.sim.base import STOP
 from etp_rl.sim.house import HouseSim
-from etp_rl.sim.house.episodes import draw_r2r, draw_rxr, follow_paths, make_episodes
-from etp_rl.sim.house.generate import generate_world, tokenize
+from etp_rl.sim.house.episode_sampler import draw_r2r, draw_rxr, follow_paths, make_episodes
+from etp_rl.sim.house.world_generator import generate_world, tokenize
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_generation_is_deterministic_and_loadable(tmp_path):
 def test_default_world_files(sim):
     root = envs_root() / "house_default"
     if not (root / "r2r" / "val_unseen" / "val_unseen.json.gz").exists():
-        pytest.skip("house_default episodes not generated: python -m etp_rl.sim.house.generate --world house_default")
+        pytest.skip("house_default episodes not generated: python -m etp_rl.sim.house.world_generator --world house_default")
     unseen = set(sim.world.scene_ids("val_unseen"))
     ef = load_split(root / "r2r", "val_unseen")
     assert len(ef.episodes) > 100 and all(e.scene_id in unseen for e in ef.episodes)

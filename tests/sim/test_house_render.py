@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from etp_rl.sim.house.generator import generate_house
+from etp_rl.sim.house.house_generator import generate_house
 from etp_rl.sim.house.occupancy import occupancy_grid
 from etp_rl.sim.house.render import render_panorama, visible_objects
 from etp_rl.sim.house.scene import scene_tensors, stack_scenes

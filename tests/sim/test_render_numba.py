@@ -9,7 +9,7 @@ import torch
 
 from etp_rl.sim.base import SimSettings
 from etp_rl.sim.house import HouseSim
-from etp_rl.sim.house.generator import generate_house
+from etp_rl.sim.house.house_generator import generate_house
 from etp_rl.sim.house.occupancy import occupancy_grid
 from etp_rl.sim.house.render import render_panorama
 from etp_rl.sim.house.render_numba import render_panorama_numba

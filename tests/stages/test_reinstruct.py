@@ -9,7 +9,7 @@ import pytest
 from etp_rl.paths import envs_root
 
 TRAIN = envs_root() / "house_default" / "r2r" / "train" / "train.json.gz"
-pytestmark = pytest.mark.skipif(not TRAIN.is_file(), reason="run python -m etp_rl.sim.house.generate first")
+pytestmark = pytest.mark.skipif(not TRAIN.is_file(), reason="run python -m etp_rl.sim.house.world_generator first")
 
 
 @pytest.fixture(scope="module")

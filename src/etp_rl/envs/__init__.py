@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from etp_rl.envs.config import EnvConfig
-from etp_rl.envs.episodes import EpisodeSet, default_tokenizer, yaw_from_quaternion
+from etp_rl.envs.episode_tensors import EpisodeSet, default_tokenizer, yaw_from_quaternion
 from etp_rl.envs.scheduler import EpisodeScheduler
 from etp_rl.envs.topo_nav import CURRENT_NODE, DATASET_INDEX, METRIC_KEYS, STOP_SCORE, TopoNavEnv
 from etp_rl.envs.factory import WORLDS, env_config, make_env

@@ -97,6 +97,9 @@ class EnvConfig:
     max_ghosts: int = 48
     max_ghost_obs: int = 8
     max_path_len: int = 512
+    map_backend: str = "numba"
+    """Topological map implementation: numba (kernels, default) | torch (the readable reference); the same maps
+    (tests/nav/test_topo_map_backends.py)."""
     sim: SimConfig = field(default_factory=SimConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)

@@ -17,7 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from etp_rl.data.episode import GTTrajectory, VLNEpisode
 from etp_rl.envs.config import EnvConfig
 from etp_rl.envs.contract import ObsDims
-from etp_rl.envs.episodes import EpisodeSet, Tokenizer
+from etp_rl.envs.episode_tensors import EpisodeSet, Tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
 from etp_rl.nav.expert import Expert
 from etp_rl.nav.waypoints import DepthGeometricPredictor
@@ -59,7 +59,7 @@ def _house_world(cfg: EnvConfig, batch_size: int, split: str) -> World:
     root = sim.world.root / cfg.dataset
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no {cfg.dataset!r} episodes for house world {cfg.world!r}; generate them "
-                                "with the house world's episode generator (sim/house/generate.py)")
+                                "with the house world's episode generator (sim/house/world_generator.py)")
     ef = load_split(root, split, role="guide" if cfg.dataset == "rxr" else None)
     return sim, ef.episodes, ef.gt
 
@@ -144,4 +144,5 @@ def make_env(
         tryout=c.tryout, waypoint_aug=c.waypoint_aug, stop_rule=c.stop_rule,
         expert=Expert(c.expert.mode, c.expert.stop_radius_m, c.expert.expert_cost), reward=r.name,
         reward_kwargs=rkw, success_distance=c.success_distance, max_path_len=c.max_path_len,
+        map_backend=c.map_backend,
     )

@@ -30,7 +30,7 @@ from etp_rl.data.r2r_graph import (
     r2r_graph_episodes,
 )
 from etp_rl.envs.contract import ObsDims
-from etp_rl.envs.episodes import EpisodeSet, default_tokenizer
+from etp_rl.envs.episode_tensors import EpisodeSet, default_tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
 from etp_rl.nav.graph_controller import GraphController
 from etp_rl.nav.graph_oracle import GraphOracleWaypoints
@@ -179,4 +179,5 @@ def make_r2r_graph_env_from_config(cfg, *, worker_id: int = 0, num_workers: int 
         waypoint_aug=cfg.waypoint_aug, stop_rule=cfg.stop_rule,
         expert=Expert(cfg.expert.mode, cfg.expert.stop_radius_m, cfg.expert.expert_cost), reward=r.name,
         reward_kwargs=rkw, success_distance=cfg.success_distance, max_path_len=cfg.max_path_len,
+        map_backend=cfg.map_backend,
     )

@@ -55,9 +55,10 @@ Idle slots (sequential mode, split exhausted) replay the worker's first episode 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Literal
 
 import torch
@@ -65,14 +66,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from etp_rl import metrics as M
 from etp_rl.envs.contract import (
     ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, EPISODE_ID, EXPERT_ACTION, GHOST_OBS, GROUP_ID, INPUT_IDS,
     NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS, STEP_IDS, TASK_ID, VIEW_CAND, ObsDims,
 )
-from etp_rl.envs.episodes import EpisodeSet
+from etp_rl.envs.episode_tensors import EpisodeSet
 from etp_rl.envs.scheduler import EpisodeScheduler
-from etp_rl.nav.controller import LowLevelController, PathRecorder
+from etp_rl.metrics import SUCCESS_DISTANCE, episode_metrics, r2r_reward, rxr_reward
+from etp_rl.nav.controller import Controller, LowLevelController, PathRecorder
 from etp_rl.nav.expert import Expert, SubgoalTracker
 from etp_rl.nav.topo_map import TopoMap
 from etp_rl.nav.waypoints.base import WaypointPredictor, candidate_world_positions
@@ -116,6 +117,7 @@ class TopoNavEnv(EnvBase):
         max_path_len: low-level positions kept per episode.
         controller_factory: ``f(sim, recorder) -> controller`` replacing the FORWARD/TURN
             :class:`LowLevelController` (graph backends walk edges: ``etp_rl.nav.graph_controller``).
+        map_backend: ``TopoMap`` implementation, ``"numba"`` (default) or ``"torch"`` (the same maps).
     """
 
     def __init__(
@@ -139,9 +141,10 @@ class TopoNavEnv(EnvBase):
         expert: Expert | None = None,
         reward: str | RewardFn = "r2r",
         reward_kwargs: dict | None = None,
-        success_distance: float = M.SUCCESS_DISTANCE,
+        success_distance: float = SUCCESS_DISTANCE,
         max_path_len: int = 512,
-        controller_factory: Callable[[Simulator, PathRecorder], LowLevelController] | None = None,
+        controller_factory: Callable[[Simulator, PathRecorder], Controller] | None = None,
+        map_backend: str = "numba",
     ) -> None:
         B = sim.batch_size
         super().__init__(batch_size=torch.Size([B]), device="cpu")
@@ -167,7 +170,7 @@ class TopoNavEnv(EnvBase):
                                           worker_id=worker_id, num_workers=num_workers)
         d = self.dims
         Nv, Ng, N = d.max_visited, d.max_ghosts, d.num_nodes
-        self.map = TopoMap(B, Nv, Ng, d.max_ghost_obs)
+        self.map = TopoMap(B, Nv, Ng, d.max_ghost_obs, backend=map_backend)
         self.recorder = PathRecorder(B, max_path_len)
         self.controller = (controller_factory(sim, self.recorder) if controller_factory is not None
                            else LowLevelController(sim, self.recorder, tryout=tryout))
@@ -175,7 +178,10 @@ class TopoNavEnv(EnvBase):
         self._gen = torch.Generator().manual_seed(seed)
         # per-slot episode state
         self.ep_index = torch.zeros(B, dtype=torch.long)  # dataset index actually played (idle: placeholder)
-        self.ids = torch.full((B, 3), -1, dtype=torch.long)  # episode_id, group_id, dataset_index
+        # the ids the observation reports (-1 on idle slots): episode (instruction * G + member), group, dataset row
+        self.episode_id = torch.full((B,), -1, dtype=torch.long)
+        self.group_id = torch.full((B,), -1, dtype=torch.long)
+        self.dataset_index = torch.full((B,), -1, dtype=torch.long)
         self.num_decisions = torch.zeros(B, dtype=torch.long)  # high-level decisions taken so far
         self.cur_node = torch.zeros(B, dtype=torch.long)  # visited slot of the current node
         self.rgb_buf = torch.zeros(B, Nv, 12, d.rgb_dim)
@@ -189,10 +195,19 @@ class TopoNavEnv(EnvBase):
                                            "metrics", "specs")}
         self._make_specs()
 
+    @contextlib.contextmanager
+    def _timed(self, part: str) -> Iterator[None]:
+        """Add the wall time of the ``with`` block to ``timings[part]``."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[part] += time.perf_counter() - t0
+
     # ------------------------------------------------------------------------------------------------- specs
     def _make_specs(self) -> None:
         B, d = self.batch_size[0], self.dims
-        Nv, Ng, N, M_, L = d.max_visited, d.max_ghosts, d.num_nodes, d.max_ghost_obs, d.max_text_len
+        Nv, Ng, N, M, L = d.max_visited, d.max_ghosts, d.num_nodes, d.max_ghost_obs, d.max_text_len
         b = lambda *s: Categorical(2, shape=(B, *s), dtype=torch.bool)  # noqa: E731
         i64 = lambda *s: Unbounded(shape=(B, *s), dtype=torch.int64)  # noqa: E731
         f32 = lambda *s: Unbounded(shape=(B, *s), dtype=torch.float32)  # noqa: E731
@@ -201,7 +216,7 @@ class TopoNavEnv(EnvBase):
                                   task_id=Bounded(low=1, high=3, shape=(B,), dtype=torch.int64), shape=(B,)),
             graph=Composite(
                 rgb_feats=f32(Nv, 12, d.rgb_dim), depth_feats=f32(Nv, 12, d.depth_dim), view_cand=b(Nv, 12),
-                ghost_obs=Bounded(low=-1, high=max(Nv, 12) - 1, shape=(B, Ng, M_, 2), dtype=torch.int64),
+                ghost_obs=Bounded(low=-1, high=max(Nv, 12) - 1, shape=(B, Ng, M, 2), dtype=torch.int64),
                 pos_fts=f32(N, 7), pair_dist=Bounded(low=0.0, high=1.0, shape=(B, N, N), dtype=torch.float32),
                 step_ids=Bounded(low=0, high=self.max_steps, shape=(B, N), dtype=torch.int64),
                 node_mask=b(N), current=Bounded(low=1, high=Nv, shape=(B,), dtype=torch.int64), shape=(B,)),
@@ -254,22 +269,21 @@ class TopoNavEnv(EnvBase):
         played = torch.where(idle, self.scheduler.share[0], ep)
         G = self.group_size
         member = idx % G
-        self.ids[idx, 0] = torch.where(idle, -1, inst * G + member)
-        self.ids[idx, 1] = torch.where(idle, -1, inst)
-        self.ids[idx, 2] = torch.where(idle, -1, ep)
+        self.episode_id[idx] = torch.where(idle, -1, inst * G + member)
+        self.group_id[idx] = torch.where(idle, -1, inst)
+        self.dataset_index[idx] = torch.where(idle, -1, ep)
         self.ep_index[idx] = played
         for j, e in zip(idx.tolist(), played.tolist()):
             self._scene_ids[j] = E.scene_ids[e]
-        t0 = time.perf_counter()
-        if self._sim_placed and hasattr(self.sim, "reset_agents"):  # optional partial reset of the backend
-            self.sim.reset_agents(idx, [self._scene_ids[j] for j in idx.tolist()], E.start_pos[played],
-                                  E.start_yaw[played])
-        else:  # the Simulator ABC resets all B agents: pass the other agents' current state unchanged
-            pos, yaw = self.sim.positions.clone(), self.sim.yaws.clone()
-            pos[idx], yaw[idx] = E.start_pos[played], E.start_yaw[played]
-            self.sim.reset(list(self._scene_ids), pos, yaw)
-            self._sim_placed = True
-        self.timings["controller"] += time.perf_counter() - t0
+        with self._timed("controller"):
+            if self._sim_placed and hasattr(self.sim, "reset_agents"):  # optional partial reset of the backend
+                self.sim.reset_agents(idx, [self._scene_ids[j] for j in idx.tolist()], E.start_pos[played],
+                                      E.start_yaw[played])
+            else:  # the Simulator ABC resets all B agents: pass the other agents' current state unchanged
+                pos, yaw = self.sim.positions.clone(), self.sim.yaws.clone()
+                pos[idx], yaw[idx] = E.start_pos[played], E.start_yaw[played]
+                self.sim.reset(list(self._scene_ids), pos, yaw)
+                self._sim_placed = True
         rows = torch.zeros(self.batch_size[0], dtype=torch.bool)
         rows[idx] = True
         self.map.reset(rows)
@@ -285,55 +299,48 @@ class TopoNavEnv(EnvBase):
     def _observe(self, idx: torch.Tensor, front: torch.Tensor, start: bool = False) -> None:
         """New visited node at the agents' poses, candidates into the map, refreshed observation rows ``idx``
         (``start``: the first node of new episodes)."""
-        t = self.timings
         sim = self.sim
-        t0 = time.perf_counter()
-        views = None
-        if self.featurizer.needs_views or self.predictor.needs_views:
-            views = render_panorama(sim, idx)
-        t1 = time.perf_counter()
-        rgb, depth = self.featurizer(sim, idx, views)
-        t2 = time.perf_counter()
-        cands = self.predictor(sim, idx, views, augment=self.waypoint_aug, generator=self._gen)
-        t3 = time.perf_counter()
-        pos, yaw = sim.positions[idx], sim.yaws[idx]
-        step = self.num_decisions[idx] + 1
-        node = self.map.add_node(idx, pos, step, front)
-        self.cur_node[idx] = node
-        self.rgb_buf[idx, node] = rgb
-        self.depth_buf[idx, node] = depth
-        cpos = cands.positions if cands.positions is not None else candidate_world_positions(
-            pos, yaw, cands.angle_cc, cands.distance)
-        self.map.add_candidates(idx, node, cpos, cands.view, cands.mask, generator=self._gen)
-        t4 = time.perf_counter()
-        t["render"] += t1 - t0
-        t["perception"] += t2 - t1
-        t["waypoints"] += t3 - t2
-        t["map"] += t4 - t3
+        with self._timed("render"):
+            views = None
+            if self.featurizer.needs_views or self.predictor.needs_views:
+                views = render_panorama(sim, idx)
+        with self._timed("perception"):
+            rgb, depth = self.featurizer(sim, idx, views)
+        with self._timed("waypoints"):
+            cands = self.predictor(sim, idx, views, augment=self.waypoint_aug, generator=self._gen)
+        with self._timed("map"):
+            pos, yaw = sim.positions[idx], sim.yaws[idx]
+            step = self.num_decisions[idx] + 1
+            node = self.map.add_node(idx, pos, step, front)
+            self.cur_node[idx] = node
+            self.rgb_buf[idx, node] = rgb
+            self.depth_buf[idx, node] = depth
+            cpos = cands.positions if cands.positions is not None else candidate_world_positions(
+                pos, yaw, cands.angle_cc, cands.distance)
+            self.map.add_candidates(idx, node, cpos, cands.view, cands.mask, generator=self._gen)
         self._refresh_obs(idx, node, start)
 
     def _refresh_obs(self, idx: torch.Tensor, node: torch.Tensor, start: bool) -> None:
         """Rebuild rows ``idx`` of the cached observation (graph features, masks, expert). Only ``start`` rows
         (new episodes) rewrite the per-episode keys and the whole feature rows; otherwise the features of the new
         visited slot ``node`` [K] are the only part of them that changed."""
-        t0 = time.perf_counter()
         d = self.dims
         B, Nv = self.batch_size[0], d.max_visited
-        cur = self.cur_node[idx]
-        dist = self.map.distances(idx)
-        f = self.map.features(cur, self.sim.yaws[idx], dist, rows=idx)
-        t1 = time.perf_counter()
-        E = self.episodes
-        ep = self.ep_index[idx]
-        sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
-        gpath = dist["vg"][torch.arange(idx.numel()), cur]  # [K,Ng] graph distance to each ghost
-        e = self.expert(self.sim, idx, E.goal[ep], self.map.g_real[idx], self.map.g_alive[idx], gpath, sg)
-        last = self.num_decisions[idx] >= self.max_steps - 1  # decision max_steps: STOP only (forced stop)
-        expert = torch.where((e > 0) & ~last, e + Nv, 0)
-        amask = f["node_mask"].clone()
-        amask[:, 1:1 + Nv] = False
-        amask[:, 1 + Nv:] &= ~last[:, None]
-        t2 = time.perf_counter()
+        with self._timed("map"):
+            cur = self.cur_node[idx]
+            dist = self.map.distances(idx)
+            f = self.map.features(cur, self.sim.yaws[idx], dist, rows=idx)
+        with self._timed("expert"):
+            E = self.episodes
+            ep = self.ep_index[idx]
+            sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
+            gpath = dist["vg"][torch.arange(idx.numel()), cur]  # [K,Ng] graph distance to each ghost
+            e = self.expert(self.sim, idx, E.goal[ep], self.map.g_real[idx], self.map.g_alive[idx], gpath, sg)
+            last = self.num_decisions[idx] >= self.max_steps - 1  # decision max_steps: STOP only (forced stop)
+            expert = torch.where((e > 0) & ~last, e + Nv, 0)
+            amask = f["node_mask"].clone()
+            amask[:, 1:1 + Nv] = False
+            amask[:, 1 + Nv:] &= ~last[:, None]
         rows = {
             VIEW_CAND: self.map.view_cand[idx], GHOST_OBS: self.map.g_obs[idx],
             POS_FTS: f["pos_fts"], PAIR_DIST: f["pair_dist"], STEP_IDS: f["step_ids"], NODE_MASK: f["node_mask"],
@@ -343,7 +350,7 @@ class TopoNavEnv(EnvBase):
             rows.update({
                 INPUT_IDS: E.input_ids[ep], ATTENTION_MASK: E.attention_mask[ep], TASK_ID: E.task_id[ep],
                 RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx],
-                EPISODE_ID: self.ids[idx, 0], GROUP_ID: self.ids[idx, 1], DATASET_INDEX: self.ids[idx, 2],
+                EPISODE_ID: self.episode_id[idx], GROUP_ID: self.group_id[idx], DATASET_INDEX: self.dataset_index[idx],
             })
         if self._obs is None:
             if idx.numel() != B:
@@ -361,8 +368,6 @@ class TopoNavEnv(EnvBase):
             for k in METRIC_KEYS:
                 mt.get(k)[idx] = 0.0
         self._update_action_mask(self._obs[ACTION_MASK])
-        self.timings["map"] += t1 - t0
-        self.timings["expert"] += t2 - t1
 
     def _update_action_mask(self, amask: torch.Tensor) -> None:
         spec = self.full_action_spec["action"]
@@ -384,7 +389,7 @@ class TopoNavEnv(EnvBase):
             r = int(bad.nonzero()[0])
             legal = amask[r].nonzero().flatten().tolist()
             raise ValueError(f"TopoNavEnv.step: illegal action {int(action[r])} in row {r} (episode_id "
-                             f"{int(self.ids[r, 0])}); legal actions there: {legal} (0 = STOP, ghosts from {1 + Nv})")
+                             f"{int(self.episode_id[r])}); legal actions there: {legal} (0 = STOP, ghosts from {1 + Nv})")
         if self.stop_rule == "best_stop_node":
             if STOP_SCORE not in tensordict.keys():
                 raise KeyError("stop_rule='best_stop_node' needs the policy's STOP probability under 'stop_score' [B]")
@@ -396,25 +401,22 @@ class TopoNavEnv(EnvBase):
         reward = torch.zeros(B, 1)
         terminated = torch.zeros(B, 1, dtype=torch.bool)
         truncated = torch.zeros(B, 1, dtype=torch.bool)
-        t0 = time.perf_counter()
         if bool(move.any()):
-            mi = move.nonzero().squeeze(1)
-            front = self._move_to_ghosts(mi, action[mi] - 1 - Nv)
-            self.timings["controller"] += time.perf_counter() - t0
+            with self._timed("controller"):
+                mi = move.nonzero().squeeze(1)
+                front = self._move_to_ghosts(mi, action[mi] - 1 - Nv)
             self.num_decisions[mi] += 1
             self._observe(mi, front)
         if bool(stop.any()):
             si = stop.nonzero().squeeze(1)
-            t0 = time.perf_counter()
-            if self.stop_rule == "best_stop_node":
-                self._return_to_best_stop_node(si)
-            self.timings["controller"] += time.perf_counter() - t0
+            with self._timed("controller"):
+                if self.stop_rule == "best_stop_node":
+                    self._return_to_best_stop_node(si)
             self.num_decisions[si] += 1
             had_ghost = amask[si, 1 + Nv:].any(1) | self._obs[NODE_MASK][si, 1 + Nv:].any(1)
             forced = (self.num_decisions[si] >= self.max_steps) & had_ghost
-            t0 = time.perf_counter()
-            r = self._finish(si)
-            self.timings["metrics"] += time.perf_counter() - t0
+            with self._timed("metrics"):
+                r = self._finish(si)
             reward[si, 0] = r
             truncated[si, 0] = forced
             terminated[si, 0] = ~forced
@@ -496,15 +498,15 @@ class TopoNavEnv(EnvBase):
         shortest = E.shortest[ep]
         shortest = torch.where(torch.isnan(shortest), dist[:, 0], shortest)
         ref, ref_len = E.ref[ep], E.ref_len[ep]
-        out = M.episode_metrics(path, lengths, dist_to_goal=dist, ref=ref, ref_lengths=ref_len,
-                                shortest_path_length=shortest, collided=rec.collided[idx, :T],
-                                success_distance=self.success_distance)
+        out = episode_metrics(path, lengths, dist_to_goal=dist, ref=ref, ref_lengths=ref_len,
+                              shortest_path_length=shortest, collided=rec.collided[idx, :T],
+                              success_distance=self.success_distance)
         if self.reward_name == "r2r":
-            r = M.r2r_reward(path, lengths, dist, **self.reward_kwargs)
+            r = r2r_reward(path, lengths, dist, **self.reward_kwargs)
         elif self.reward_name == "rxr":
             fwd = E.forward_steps[ep]
             fwd = torch.where(fwd < 0, (shortest / 0.25).round().long(), fwd)
-            r = M.rxr_reward(path, lengths, dist, ref, ref_len, fwd, **self.reward_kwargs)
+            r = rxr_reward(path, lengths, dist, ref, ref_len, fwd, **self.reward_kwargs)
         elif self.reward_name == "success":
             r = out["success"].float()
         else:

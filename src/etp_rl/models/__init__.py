@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from etp_rl.models.config import PlannerConfig
-from etp_rl.models.cpu_memory import keep_freed_cpu_memory
 from etp_rl.models.planner import PARTS, TEXT_EMBEDS, ETPPlanner, make_planner
+from etp_rl.models.precision import PrecisionPlanner, updated_by
 from etp_rl.models.policy import (
     LOGITS_KEY,
     RFT_TRAINABLE,
@@ -20,7 +20,6 @@ from etp_rl.models.text_encoder import (
     resolve_pretrained_path,
     tokenize,
 )
-from etp_rl.models.version_counter import bump_fused_step_versions
 
 __all__ = [
     "LOGITS_KEY",
@@ -30,10 +29,9 @@ __all__ = [
     "ETPPlanner",
     "PlannerConfig",
     "PlannerPolicy",
+    "PrecisionPlanner",
     "TextEncoder",
-    "bump_fused_step_versions",
     "freeze",
-    "keep_freed_cpu_memory",
     "load_pretrained_text_encoder",
     "make_actor",
     "make_planner",
@@ -41,4 +39,5 @@ __all__ = [
     "make_tokenizer",
     "resolve_pretrained_path",
     "tokenize",
+    "updated_by",
 ]

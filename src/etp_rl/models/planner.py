@@ -3,25 +3,27 @@
 Flow for a batch of observations (any batch shape; flattened to [B] inside):
 
 1. text: trimmed to the batch's longest real length, duplicates removed (one encoding per distinct
-   instruction: per trajectory in updates, per group in GRPO batches) and, with grad off, reused from a
-   per-episode cache (``text_cache``) -> ``[B,L',H]``. An optional ``("instruction","text_embeds")`` entry
-   ``[B,L',H]`` (aligned with ``attention_mask[:, :L']``) bypasses the encoder.
+   instruction: per trajectory in updates, per group in GRPO batches) -> ``[B,L',H]``; a caller may supply
+   the encoding of the distinct instructions (``encode_keys``, e.g. the precision wrapper's cache). An
+   optional ``("instruction","text_embeds")`` entry ``[B,L',H]`` (aligned with ``attention_mask[:, :L']``)
+   bypasses the encoder.
 2. panorama: only *real* visited panoramas are encoded (packed), visited feature = mean of its 12 view
    tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros.
 3. nodes are compacted (real ones first, stable) and trimmed to the batch's largest real count; DPFT,
    refinement and the SAP head run *packed* (``layers.Packing``: projections, LN, FFN and SAP on real text
    tokens and real nodes only, SDPA on the padded layout); logits are scattered back to the contract's N with
    ``-inf`` outside ``action_mask``.
-4. precision: fp32; ``autocast_bf16`` (autocast, with or without grad); ``bf16_inference`` (grad-free calls on
-   a cached bf16 weight copy, ``bf16_weights()``); ``bf16_training`` (calls with grad on a differentiable bf16
-   cast of the trainable weights, frozen ones from the cache). Both bf16-weight paths run the same module code
-   through ``torch.func.functional_call``.
+
+The module is the network only: it runs in the dtype of its weights. Mixed precision (bf16 autocast, bf16
+weight copies) and the per-episode text cache live in ``models.precision.PrecisionPlanner``, which the stages
+wrap around it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+from collections.abc import Callable
 
 import torch
 from tensordict import TensorDictBase
@@ -51,13 +53,13 @@ from etp_rl.models.text_encoder import TextEncoder, load_pretrained_text_encoder
 
 __all__ = ["PARTS", "TEXT_EMBEDS", "ETPPlanner", "make_planner"]
 
+EncodeKeys = Callable[[torch.Tensor], torch.Tensor]
+"""Instruction keys [U,1+L'] (task id, then token ids with -1 padding) -> embeddings [U,L',H]."""
+
 log = logging.getLogger(__name__)
 
 TEXT_EMBEDS = ("instruction", "text_embeds")
 """Optional observation key: precomputed text embeddings [B,L',H] (L' <= L), used instead of the encoder."""
-
-_ALWAYS_CAST = ("text_encoder.embeddings.token_type_embeddings.weight",)
-"""Used outside its part (the panorama tokens' type row), so cast even when ``text`` is unused."""
 
 PARTS = {
     "text": "text_encoder",
@@ -74,39 +76,6 @@ def _trim_len(mask: torch.Tensor) -> int:
     """Length of the shortest prefix holding every real token of the batch (>= 1)."""
     ar = torch.arange(1, mask.shape[-1] + 1, device=mask.device)
     return max(int((ar * mask).max()), 1)
-
-
-def _param_key(p: torch.Tensor) -> tuple[int, int]:
-    # in-place updates (optimizer steps, load_state_dict) bump ``_version`` (fused optimizers too: see
-    # ``version_counter``); the storage catches ``p.data = ...``: a cheap staleness check
-    return p._version, p.data_ptr()
-
-
-def _param_version(module: nn.Module) -> tuple[tuple[int, int], ...]:
-    return tuple(_param_key(p) for p in module.parameters())
-
-
-class _CastCache(dict):
-    """The planner's bf16 weight copies. Copies and pickles of the planner start with an empty cache (its
-    differentiable entries are not graph leaves, which ``deepcopy`` refuses)."""
-
-    def __deepcopy__(self, memo) -> _CastCache:
-        return _CastCache()
-
-    def __reduce__(self):
-        return _CastCache, ()
-
-
-class _Method(nn.Module):
-    """Wraps one planner method as a module's ``forward``, so ``functional_call`` can run any public pass
-    (``forward``, ``mlm_logits``) on substituted weights (names prefixed ``planner.``)."""
-
-    def __init__(self, planner: nn.Module, method: str):
-        super().__init__()
-        self.planner, self.method = planner, method
-
-    def forward(self, *args, **kwargs):
-        return getattr(self.planner, self.method)(*args, **kwargs)
 
 
 class ETPPlanner(nn.Module):
@@ -135,10 +104,6 @@ class ETPPlanner(nn.Module):
         self.register_buffer("view_angles", view_angle_features(), persistent=False)
         self.dropout_in_frozen = cfg.dropout_in_frozen
         self.frozen_parts: tuple[str, ...] = ()
-        self._text_cache: dict | None = None
-        self._bf16 = _CastCache()  # name -> ((version, data_ptr), bf16 copy); not in state_dict, copies, pickles
-        self._in_bf16 = False
-        self._text_version: tuple = ()
         self.apply(self._init_weights)
         if cfg.pretrained_text:
             load_pretrained_text_encoder(self.text_encoder, cfg.pretrained_text)
@@ -169,10 +134,6 @@ class ETPPlanner(nn.Module):
     def _maybe_no_grad(self, part: str):
         return torch.no_grad() if self._part_frozen(part) else contextlib.nullcontext()
 
-    def _autocast(self, device: torch.device):
-        on = self.cfg.autocast_bf16 and not self._in_bf16  # the bf16-weight path needs no autocast
-        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=on)
-
     # ------------------------------------------------------------------ text
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor
                     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -183,49 +144,23 @@ class ETPPlanner(nn.Module):
         with self._maybe_no_grad("text"):
             return self.text_encoder(ids, mask, task_id), mask
 
-    def text_features(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor
-                      ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``encode_text`` once per distinct instruction in the batch (+ the no-grad episode cache)."""
+    def text_features(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
+                      encode_keys: EncodeKeys | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``encode_text`` once per distinct instruction in the batch -> ([B,L',H], [B,L'] bool).
+
+        ``encode_keys`` maps the distinct instruction keys to their embeddings (default ``self.encode_keys``)."""
         mask = attention_mask.bool()
         Lt = _trim_len(mask)
         key = torch.cat([task_id[:, None], input_ids[:, :Lt].masked_fill(~mask[:, :Lt], -1)], 1)  # [B,1+Lt]
         uniq, inv = torch.unique(key, dim=0, return_inverse=True)
-        use_cache = self.cfg.text_cache and not torch.is_grad_enabled()
-        emb = self._cached_encode(uniq) if use_cache else self._encode_keys(uniq)
+        emb = (encode_keys or self.encode_keys)(uniq)
         return emb[inv][:, :Lt], mask[:, :Lt]
 
-    def _encode_keys(self, keys: torch.Tensor) -> torch.Tensor:
+    def encode_keys(self, keys: torch.Tensor) -> torch.Tensor:
+        """Instruction keys [U,1+L'] (task id, token ids, -1 = padding) -> embeddings [U,L'',H] (L'' <= L')."""
         m = keys[:, 1:] >= 0
         emb, _ = self.encode_text(keys[:, 1:].clamp_min(0), m, keys[:, 0])
         return emb
-
-    def _cached_encode(self, uniq: torch.Tensor) -> torch.Tensor:
-        """Reuse the embeddings of instructions seen in the previous no-grad call (same weights and mode)."""
-        # on the bf16-weight path the module holds the bf16 copies; key on the fp32 weights, taken before the swap
-        weights = self._text_version if self._in_bf16 else _param_version(self.text_encoder)
-        state = (self.text_encoder.training, self.cfg.autocast_bf16, self._in_bf16, weights, uniq.device)
-        c = self._text_cache
-        if c is None or c["state"] != state:
-            emb = self._encode_keys(uniq)
-        else:
-            Lmax = max(uniq.shape[1], c["keys"].shape[1])
-            pad = lambda k: nn.functional.pad(k, (0, Lmax - k.shape[1]), value=-1)
-            uk, ck = pad(uniq), pad(c["keys"])
-            eq = (uk[:, None, :] == ck[None, :, :]).all(-1)  # [U,K]
-            hit, which = eq.any(1), eq.float().argmax(1)
-            cemb = nn.functional.pad(c["emb"], (0, 0, 0, Lmax - c["emb"].shape[1]))
-            emb = cemb[which]
-            if not bool(hit.all()):
-                new = self._encode_keys(uniq[~hit])
-                new = nn.functional.pad(new, (0, 0, 0, Lmax - new.shape[1]))
-                emb = emb.clone()
-                emb[~hit] = new.to(emb.dtype)
-            emb = emb[:, : uniq.shape[1] - 1]
-        self._text_cache = {"state": state, "keys": uniq, "emb": emb}
-        return emb
-
-    def clear_text_cache(self) -> None:
-        self._text_cache = None
 
     # ------------------------------------------------------------------ graph
     def node_features(self, rgb: torch.Tensor, depth: torch.Tensor, cand: torch.Tensor, ghost_obs: torch.Tensor,
@@ -278,67 +213,21 @@ class ETPPlanner(nn.Module):
         return t_pk.unpack(tp), g_pk.unpack(gp), logits
 
     # ------------------------------------------------------------------ public passes
-    def _bf16_cast(self, name: str, p: nn.Parameter, differentiable: bool) -> torch.Tensor:
-        """bf16 copy of one parameter, cached until the parameter changes (``_version``: optimizer step,
-        ``load_state_dict``). A differentiable copy (its backward hands fp32 gradients to ``p``) also serves
-        grad-free calls, detached, so every parameter is cast at most once per weight update."""
-        key = _param_key(p)
-        c = self._bf16.get(name)
-        if c is None or c[0] != key or (differentiable and not c[1].requires_grad):
-            if differentiable:
-                t = p.to(torch.bfloat16)
-            else:
-                with torch.no_grad():
-                    t = p.detach().to(torch.bfloat16)
-            c = self._bf16[name] = (key, t)
-        t = c[1]
-        return t if differentiable or not t.requires_grad else t.detach()
+    def forward(self, obs: TensorDictBase, encode_keys: EncodeKeys | None = None) -> torch.Tensor:
+        """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions.
 
-    def bf16_weights(self) -> dict[str, torch.Tensor]:
-        """The cached bfloat16 copy of every parameter (name -> tensor, no grad)."""
-        return {n: self._bf16_cast(n, p, False) for n, p in self.named_parameters()}
-
-    def _bf16_params(self, unused: tuple[str, ...] = ()) -> dict[str, torch.Tensor]:
-        """The weights of a bf16-weight call: the cached copy without grad; with grad, differentiable copies of
-        the trainable parameters (fp32 gradients reach the fp32 weights) and plain ones of the frozen. Trainable
-        parameters of the ``unused`` parts (``PARTS`` keys) are left out (they stay fp32, untouched)."""
-        if not torch.is_grad_enabled():
-            return self.bf16_weights()
-        skip = tuple(PARTS[u] + "." for u in unused)
-        return {n: self._bf16_cast(n, p, p.requires_grad) for n, p in self.named_parameters()
-                if not p.requires_grad or n in _ALWAYS_CAST or not n.startswith(skip)}
-
-    def _bf16_call(self, method: str, *args, unused: tuple[str, ...] = (), **kwargs):
-        """Run ``method`` on bf16 weights when ``bf16_inference`` (no grad) / ``bf16_training`` (grad) asks for
-        it; None otherwise (the caller then runs in fp32 / autocast)."""
-        on = self.cfg.bf16_training if torch.is_grad_enabled() else self.cfg.bf16_inference
-        if not on or self._in_bf16:
-            return None
-        self._text_version = _param_version(self.text_encoder)  # the fp32 weights, for the text cache
-        self._in_bf16 = True
-        try:  # same module code on the bf16 weights; modes (train/eval, frozen parts) are this module's
-            params = {"planner." + n: t for n, t in self._bf16_params(unused).items()}
-            return torch.func.functional_call(_Method(self, method), params, args, kwargs, strict=False)
-        finally:
-            self._in_bf16 = False
-
-    def forward(self, obs: TensorDictBase) -> torch.Tensor:
-        """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions."""
-        unused = ("mlm_head", "text") if TEXT_EMBEDS in obs.keys(include_nested=True) else ("mlm_head",)
-        out = self._bf16_call("forward", obs, unused=unused)
-        if out is not None:
-            return out
+        ``encode_keys``: see ``text_features`` (unused when ``obs`` holds ``TEXT_EMBEDS``)."""
         shape = obs.batch_size
         flat = obs.reshape(-1) if len(shape) != 1 else obs
-        with self._autocast(flat[NODE_MASK].device):
-            if TEXT_EMBEDS in flat.keys(include_nested=True):
-                text = flat[TEXT_EMBEDS]
-                if self._in_bf16:
-                    text = text.to(torch.bfloat16)
-                text_mask = flat[ATTENTION_MASK].bool()[:, : text.shape[1]]
-            else:
-                text, text_mask = self.text_features(flat[INPUT_IDS], flat[ATTENTION_MASK], flat[TASK_ID])
-            _, _, logits = self.graph_forward(text, text_mask, flat)
+        if TEXT_EMBEDS in flat.keys(include_nested=True):
+            text = flat[TEXT_EMBEDS]
+            wdt = self.pano_encoder.rgb_linear.weight.dtype
+            if wdt == torch.bfloat16:  # on bf16 weights the whole pass runs in bf16
+                text = text.to(wdt)
+            text_mask = flat[ATTENTION_MASK].bool()[:, : text.shape[1]]
+        else:
+            text, text_mask = self.text_features(flat[INPUT_IDS], flat[ATTENTION_MASK], flat[TASK_ID], encode_keys)
+        _, _, logits = self.graph_forward(text, text_mask, flat)
         return logits.reshape(*shape, -1)
 
     def mlm_logits(self, input_ids_masked: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
@@ -349,19 +238,15 @@ class ETPPlanner(nn.Module):
         ``positions`` [B,L] bool selects the predicted tokens -> [P, vocab]; without it -> [B, L', vocab] over
         the batch's trimmed length L'.
         """
-        out = self._bf16_call("mlm_logits", input_ids_masked, attention_mask, task_id, obs, positions)
-        if out is not None:
-            return out
-        with self._autocast(input_ids_masked.device):
-            text, mask = self.encode_text(input_ids_masked, attention_mask, task_id)
-            if obs is not None:
-                text, _, _ = self.graph_forward(text, mask, obs)
-            if positions is not None:
-                pos = positions.bool()
-                if pos[:, text.shape[1]:].any():
-                    raise ValueError("mlm_logits: positions select padding tokens beyond the real text")
-                text = text[pos[:, : text.shape[1]]]
-            return self.mlm_head(text).float()
+        text, mask = self.encode_text(input_ids_masked, attention_mask, task_id)
+        if obs is not None:
+            text, _, _ = self.graph_forward(text, mask, obs)
+        if positions is not None:
+            pos = positions.bool()
+            if pos[:, text.shape[1]:].any():
+                raise ValueError("mlm_logits: positions select padding tokens beyond the real text")
+            text = text[pos[:, : text.shape[1]]]
+        return self.mlm_head(text).float()
 
 
 def make_planner(cfg: PlannerConfig | dict) -> ETPPlanner:

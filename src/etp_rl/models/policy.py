@@ -38,6 +38,7 @@ from etp_rl.envs.contract import (
     VIEW_CAND,
 )
 from etp_rl.models.planner import PARTS, ETPPlanner
+from etp_rl.models.precision import PrecisionPlanner
 
 __all__ = ["LOGITS_KEY", "RFT_TRAINABLE", "PlannerPolicy", "freeze", "make_actor", "make_policy_module"]
 
@@ -52,15 +53,19 @@ _IN_KEYS = [INPUT_IDS, ATTENTION_MASK, TASK_ID, RGB_FEATS, DEPTH_FEATS, VIEW_CAN
 class PlannerPolicy(TensorDictModuleBase):
     """TensorDict module: observation -> ``logits`` (``planner(obs) / temperature``).
 
+    ``planner``: the network, or a ``PrecisionPlanner`` around it (then its calls run through the wrapper; the
+    network is registered either way, so parameter names are the planner's own under ``planner.``).
     Reads the optional ``("instruction","text_embeds")`` too (see ``ETPPlanner``), so it is not listed in
     ``in_keys``.
     """
 
-    def __init__(self, planner: ETPPlanner, temperature: float = 1.0, dropout_in_sampling: bool | None = None):
+    def __init__(self, planner: ETPPlanner | PrecisionPlanner, temperature: float = 1.0,
+                 dropout_in_sampling: bool | None = None):
         super().__init__()
         if temperature <= 0:
             raise ValueError(f"temperature must be > 0, got {temperature}")
-        self.planner = planner
+        self.precision = planner if isinstance(planner, PrecisionPlanner) else None
+        self.planner = planner.planner if self.precision is not None else planner
         self.temperature = float(temperature)
         self.dropout_in_sampling = (planner.cfg.dropout_in_sampling if dropout_in_sampling is None
                                     else dropout_in_sampling)
@@ -78,7 +83,7 @@ class PlannerPolicy(TensorDictModuleBase):
         if switch:
             p.eval()
         try:
-            logits = p(tensordict)
+            logits = (self.precision or p)(tensordict)
         finally:
             if switch:
                 p.train()
@@ -88,13 +93,13 @@ class PlannerPolicy(TensorDictModuleBase):
         return tensordict
 
 
-def make_policy_module(planner: ETPPlanner, temperature: float = 1.0,
+def make_policy_module(planner: ETPPlanner | PrecisionPlanner, temperature: float = 1.0,
                        dropout_in_sampling: bool | None = None) -> PlannerPolicy:
     """The TensorDict module writing ``logits`` [*, N] (temperature applied, -inf on illegal actions)."""
     return PlannerPolicy(planner, temperature, dropout_in_sampling)
 
 
-def make_actor(planner: ETPPlanner, temperature: float = 1.0,
+def make_actor(planner: ETPPlanner | PrecisionPlanner, temperature: float = 1.0,
                dropout_in_sampling: bool | None = None) -> ProbabilisticActor:
     """``ProbabilisticActor`` with ``MaskedCategorical`` (mask key ``action_mask``).
 

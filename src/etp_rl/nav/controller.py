@@ -14,12 +14,13 @@ Every position change is recorded by a :class:`PathRecorder` (the dense low-leve
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 
 import torch
 
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, Simulator
 
-__all__ = ["PathRecorder", "LowLevelController", "turn_plan"]
+__all__ = ["Controller", "PathRecorder", "LowLevelController", "turn_plan"]
 
 
 class PathRecorder:
@@ -109,7 +110,30 @@ def turn_plan(pos: torch.Tensor, yaw: torch.Tensor, target: torch.Tensor, turn_d
     return n_turn, act, n_fwd
 
 
-class LowLevelController:
+class Controller(ABC):
+    """What ``TopoNavEnv`` asks of a controller: one high-level move per agent (``single_step_control``), a list
+    of them (``go_to``, shared by every controller) and a teleport; ``num_low_level_steps`` counts the work."""
+
+    num_low_level_steps: int
+
+    @abstractmethod
+    def single_step_control(self, idx: torch.Tensor, target: torch.Tensor,
+                            generator: torch.Generator | None = None) -> None:
+        """Move agents ``idx`` [K] to ``target`` [K,3]."""
+
+    @abstractmethod
+    def teleport(self, idx: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor) -> None:
+        """Put agents ``idx`` at ``pos`` [K,3] facing ``yaw`` [K]; the jump is recorded as one segment."""
+
+    def go_to(self, idx: torch.Tensor, targets: torch.Tensor, counts: torch.Tensor,
+              generator: torch.Generator | None = None) -> None:
+        """Visit ``targets`` [K,S,3] in order (first ``counts`` [K] of them) with ``single_step_control``."""
+        for s in range(int(counts.max()) if counts.numel() else 0):
+            a = counts > s
+            self.single_step_control(idx[a], targets[a, s], generator)
+
+
+class LowLevelController(Controller):
     """Batched rotate-then-forward execution on a :class:`Simulator`.
 
     Args:
@@ -193,13 +217,6 @@ class LowLevelController:
             self.recorder.record(i, self.sim.positions[i], col)
             if bool(col.any()):
                 break
-
-    def go_to(self, idx: torch.Tensor, targets: torch.Tensor, counts: torch.Tensor,
-              generator: torch.Generator | None = None) -> None:
-        """Visit ``targets`` [K,S,3] in order (first ``counts`` [K] of them) with ``single_step_control``."""
-        for s in range(int(counts.max()) if counts.numel() else 0):
-            a = counts > s
-            self.single_step_control(idx[a], targets[a, s], generator)
 
     def teleport(self, idx: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor) -> None:
         """Teleport (training's ``back_algo=teleport``); the jump is recorded as one straight segment."""

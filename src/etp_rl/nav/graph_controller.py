@@ -1,7 +1,7 @@
 """Controller for ``MP3DGraphSim``: executes high-level moves by walking edges between viewpoints.
 
-Same interface as :class:`etp_rl.nav.controller.LowLevelController` (``single_step_control``, ``go_to``,
-``teleport``), so ``TopoNavEnv`` runs unchanged on the graph world. A move to a target position goes to the
+A :class:`etp_rl.nav.controller.Controller` like ``LowLevelController`` (``single_step_control``, ``teleport``;
+``go_to`` is the base class's), so ``TopoNavEnv`` runs unchanged on the graph world. A move to a target position goes to the
 viewpoint it stands for: the nearest neighbour of the current viewpoint (or the current one), falling back to
 the nearest viewpoint of the building when no neighbour is within ``snap_m``. The agent turns to face the
 direction of travel (as rotate-then-forward would), and the straight segment is recorded every ``record_step_m``
@@ -15,13 +15,13 @@ import math
 
 import torch
 
-from etp_rl.nav.controller import PathRecorder
+from etp_rl.nav.controller import Controller, PathRecorder
 from etp_rl.sim.mp3d.graph_sim import MP3DGraphSim, yaw_to_target
 
 __all__ = ["GraphController"]
 
 
-class GraphController:
+class GraphController(Controller):
     """Batched edge-walking controller on an :class:`MP3DGraphSim`.
 
     Args:
@@ -73,13 +73,6 @@ class GraphController:
         """Walk agents ``idx`` [K] to the viewpoints meant by ``target`` [K,3], facing the travel direction."""
         if idx.numel():
             self._walk(idx, self._target_nodes(idx, target), None)
-
-    def go_to(self, idx: torch.Tensor, targets: torch.Tensor, counts: torch.Tensor,
-              generator: torch.Generator | None = None) -> None:
-        """Visit ``targets`` [K,S,3] in order (first ``counts`` [K] of them)."""
-        for s in range(int(counts.max()) if counts.numel() else 0):
-            a = counts > s
-            self.single_step_control(idx[a], targets[a, s], generator)
 
     def teleport(self, idx: torch.Tensor, pos: torch.Tensor, yaw: torch.Tensor) -> None:
         """Teleport to the viewpoints at ``pos`` (training's ``back_algo=teleport``), one straight segment."""

@@ -8,9 +8,11 @@ it; else within ``merge_radius_m`` of an alive ghost's mean position it merges (
 ghost is consumed. Graph distances are all-pairs shortest paths over visited nodes (batched Floyd–Warshall);
 a ghost is reached through its best front: d(v, g) = min_f sp(v, f) + |f − g|.
 
-The merge rules, Floyd–Warshall, the node/ghost distances and the pair features run as the numba kernels of
-``topo_map_kernels``, in place on this map's arrays; the only Python loop here is over the candidate slots of a
-step (one pair of kernel calls each, batched over the maps, with that slot's reservoir draws between them).
+The merge rules, Floyd–Warshall, the node/ghost distances and the pair features have two implementations,
+chosen by ``backend``: ``"torch"``, the readable reference (``topo_map_torch``), and ``"numba"`` (default), the
+kernels of ``topo_map_kernels``, in place on this map's arrays (the only Python loop there is over the candidate
+slots of a step: one pair of kernel calls each, batched over the maps, with that slot's reservoir draws between
+them). Both give the same maps, bit for bit (``tests/nav/test_topo_map_backends.py``).
 """
 
 from __future__ import annotations
@@ -21,8 +23,11 @@ import numpy as np
 import torch
 
 from etp_rl.nav import topo_map_kernels as K_
+from etp_rl.nav import topo_map_torch as T_
 
-__all__ = ["TopoMap", "floyd_warshall", "MAX_DIST", "MAX_STEP"]
+__all__ = ["MAP_BACKENDS", "TopoMap", "floyd_warshall", "MAX_DIST", "MAX_STEP"]
+
+MAP_BACKENDS = ("numba", "torch")
 
 
 def _np(t: torch.Tensor, dtype) -> np.ndarray:
@@ -35,18 +40,22 @@ MAX_STEP = 10.0  # hop scale of pos_fts
 INF = float("inf")
 
 
-def floyd_warshall(w: torch.Tensor, n_used: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """All-pairs shortest paths of a batch of small graphs (numba kernel, one call).
+def floyd_warshall(w: torch.Tensor, n_used: torch.Tensor | None = None, backend: str = "numba"
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """All-pairs shortest paths of a batch of small graphs (numba: one kernel call; torch: batched pivots).
 
     Args:
         w: [B,N,N] float32 edge weights, inf = no edge, 0 on the diagonal.
         n_used: [B] number of leading nodes that can have edges (default N); the rest are skipped.
+        backend: ``"numba"`` or ``"torch"`` (the same result).
 
     Returns:
         (dist [B,N,N], hops [B,N,N] number of edges on the chosen shortest path; inf where unreachable).
     """
     B, N = w.shape[0], w.shape[-1]
     n_used = torch.full((B,), N) if n_used is None else n_used
+    if backend == "torch":
+        return T_.floyd_warshall(w, n_used)
     d, hops = torch.empty(B, N, N), torch.empty(B, N, N)
     K_.floyd_warshall_into(_np(w, np.float32), _np(n_used, np.int64), d.numpy(), hops.numpy())
     return d, hops
@@ -61,11 +70,16 @@ class TopoMap:
         max_ghosts: Ng ghost slots (consumed slots are reused).
         max_ghost_obs: M (node, view) observations kept per ghost (the running mean uses all of them).
         merge_radius_m: 0.5 m (reference ``loc_noise``).
+        backend: ``"numba"`` (kernels, default) or ``"torch"`` (the readable reference); the same maps.
     """
 
     def __init__(
-        self, batch_size: int, max_visited: int, max_ghosts: int, max_ghost_obs: int, merge_radius_m: float = 0.5
+        self, batch_size: int, max_visited: int, max_ghosts: int, max_ghost_obs: int, merge_radius_m: float = 0.5,
+        backend: str = "numba",
     ) -> None:
+        if backend not in MAP_BACKENDS:
+            raise ValueError(f"TopoMap backend={backend!r}; known: {list(MAP_BACKENDS)}")
+        self.backend = backend
         B, Nv, Ng, M = batch_size, max_visited, max_ghosts, max_ghost_obs
         self.B, self.Nv, self.Ng, self.M, self.radius = B, Nv, Ng, M, merge_radius_m
         self.vis_pos = torch.zeros(B, Nv, 3)
@@ -148,6 +162,9 @@ class TopoMap:
         """
         if cand_real is None:
             cand_real = cand_pos
+        if self.backend == "torch":
+            T_.add_candidates(self, idx, node, cand_pos, cand_view, cand_mask, cand_real, generator)
+            return
         K, C = cand_mask.shape
         idx_n, node_n = _np(idx, np.int64), _np(node, np.int64)
         pos_n, real_n = _np(cand_pos, np.float32), _np(cand_real, np.float32)
@@ -188,9 +205,12 @@ class TopoMap:
         """
         r = slice(None) if rows is None else rows
         alive, n_used = self.g_alive[r], self.vis_n[r]
-        sp, hops = floyd_warshall(self.adj[r], n_used)
+        sp, hops = floyd_warshall(self.adj[r], n_used, self.backend)
         fd = torch.cdist(self.ghost_pos_of(r), self.vis_pos[r])  # [K,Ng,Nv] (cdist's own algorithm for this size)
         fd = torch.where(self.g_front[r] & alive[..., None], fd, INF)
+        if self.backend == "torch":
+            vg, vg_front, gg = T_.ghost_distances(sp, fd, alive)
+            return {"sp": sp, "hops": hops, "front_d": fd, "vg": vg, "vg_front": vg_front, "gg": gg}
         K, Nv, Ng = sp.shape[0], self.Nv, self.Ng
         vg, vg_front, gg = torch.empty(K, Nv, Ng), torch.empty(K, Nv, Ng, dtype=torch.long), torch.empty(K, Ng, Ng)
         K_.ghost_distances_into(sp.numpy(), fd.numpy(), alive.numpy(), n_used.numpy(), vg.numpy(), vg_front.numpy(),
@@ -227,10 +247,14 @@ class TopoMap:
         # pair distances [N,N] (visited-visited sp, visited-ghost vg, ghost-ghost gg; STOP row/col and padding 0)
         # and the current node's graph distance / path length to every node, in one kernel call
         N = 1 + Nv + Ng
-        pair, d_graph, n_steps = torch.empty(B, N, N), torch.empty(B, Nv + Ng), torch.empty(B, Nv + Ng)
-        K_.pair_features_into(d["sp"].numpy(), d["hops"].numpy(), d["vg"].numpy(), d["vg_front"].numpy(),
-                              d["gg"].numpy(), _np(cur, np.int64), _np(vis_n, np.int64), _np(g_real, np.bool_),
-                              np.float32(MAX_DIST), pair.numpy(), d_graph.numpy(), n_steps.numpy())
+        if self.backend == "torch":
+            pair, d_graph, n_steps = T_.pair_features(d["sp"], d["hops"], d["vg"], d["vg_front"], d["gg"], cur, vis_n,
+                                                      g_real, MAX_DIST)
+        else:
+            pair, d_graph, n_steps = torch.empty(B, N, N), torch.empty(B, Nv + Ng), torch.empty(B, Nv + Ng)
+            K_.pair_features_into(d["sp"].numpy(), d["hops"].numpy(), d["vg"].numpy(), d["vg_front"].numpy(),
+                                  d["gg"].numpy(), _np(cur, np.int64), _np(vis_n, np.int64), _np(g_real, np.bool_),
+                                  np.float32(MAX_DIST), pair.numpy(), d_graph.numpy(), n_steps.numpy())
         real = torch.cat([vis_real, g_real], 1)
         fin = lambda x, v: torch.where(torch.isfinite(x), x, v)  # noqa: E731
         fts = torch.stack([h.sin(), h.cos(), e.sin(), e.cos(), dn / MAX_DIST, fin(d_graph, MAX_DIST) / MAX_DIST,

@@ -15,7 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from etp_rl.models import make_actor
+from etp_rl.models import PrecisionPlanner, make_actor
 from etp_rl.models.baselines import make_baseline
 from etp_rl.runtime import read_jsonl
 from etp_rl.stages.common import (
@@ -65,7 +65,7 @@ def evaluate_checkpoint(cfg: DictConfig, run_dir: Path, *, resume: bool = False)
             raise ValueError("stage=eval with eval.policy=planner needs init_from=<checkpoint file or run folder>")
         planner = build_planner(cfg, env)
         load_planner_weights(planner, cfg.init_from)
-        policy = make_actor(planner.eval())
+        policy = make_actor(PrecisionPlanner(planner.eval()))
     else:
         policy = make_baseline(e.policy, seed=int(cfg.seed))
     pictures = run_dir / "pictures"

@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 from etp_rl.config.pretrain import PretrainSource
 from etp_rl.data import load_episodes
 from etp_rl.envs.contract import ACTION_MASK, ATTENTION_MASK, EXPERT_ACTION, INPUT_IDS, TASK_ID
-from etp_rl.models import ETPPlanner
+from etp_rl.models import ETPPlanner, PrecisionPlanner, updated_by
 from etp_rl.objectives.pretrain import mask_tokens, mlm_loss, sap_loss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint, set_rng_state,
@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 MASK_TOKEN_ID = 103  # bert-base-uncased [MASK]
 
 
-def pretrain_losses(planner: ETPPlanner, batch, *, mask_prob: float, generator: torch.Generator
+def pretrain_losses(planner: PrecisionPlanner | ETPPlanner, batch, *, mask_prob: float, generator: torch.Generator
                     ) -> dict[str, torch.Tensor]:
     """SAP and MLM losses and accuracies on a batch of step observations."""
     logits = planner(batch)
@@ -51,7 +51,7 @@ def pretrain_losses(planner: ETPPlanner, batch, *, mask_prob: float, generator: 
 
 
 @torch.no_grad()
-def validate(planner: ETPPlanner, data: ExpertSteps, *, mask_prob: float, batch_size: int = 64) -> dict[str, float]:
+def validate(planner: PrecisionPlanner | ETPPlanner, data: ExpertSteps, *, mask_prob: float, batch_size: int = 64) -> dict[str, float]:
     """SAP accuracy over every step and MLM accuracy with a fixed masking seed (deterministic, eval mode)."""
     was = planner.training
     planner.eval()
@@ -72,6 +72,7 @@ def report(cfg: DictConfig, planner: ETPPlanner, checkpoint) -> dict[str, float]
     """SAP / MLM accuracy of ``checkpoint`` on ``pretrain.report_split`` (true and shuffled instructions)."""
     p = cfg.pretrain
     load_planner_weights(planner, checkpoint)
+    planner = PrecisionPlanner(planner)  # bf16 / text-cache settings of cfg.model
     data, _ = source_steps(cfg, validation_source(p.sources[0]), p.report_split, p.report_samples)
     v = validate(planner, data, mask_prob=p.mask_prob)
     v_shuf = validate(planner, shuffle_instructions(data, seed=int(cfg.seed)), mask_prob=p.mask_prob)
@@ -130,6 +131,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     o = p.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
                                fused=o.fused)
+    fast = PrecisionPlanner(planner)  # bf16 / text-cache settings of cfg.model
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=p.num_steps, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     gen = torch.Generator().manual_seed(int(cfg.seed))
@@ -153,13 +155,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         t0 = time.perf_counter()
         planner.train()
         batch = train.sample_batch(p.batch_size, stop_prob=p.stop_prob, generator=gen)
-        out = pretrain_losses(planner, batch, mask_prob=p.mask_prob, generator=gen)
+        out = pretrain_losses(fast, batch, mask_prob=p.mask_prob, generator=gen)
         loss = p.sap_weight * out["sap"] + p.mlm_weight * out["mlm"]
         optimizer.zero_grad()
         loss.backward()
         if o.max_grad_norm:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
+        fast.invalidate(updated_by(optimizer))
         scheduler.step()
         row = {"iteration": it, "train/loss": loss.item(), "train/sap_loss": out["sap"].item(),
                "train/mlm_loss": out["mlm"].item(), "train/sap_acc": float(out["sap_acc"]),
@@ -167,9 +170,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                "time/iter_s": time.perf_counter() - t0}
         last = it + 1 == p.num_steps
         if (it + 1) % p.val_every == 0 or last:
-            v = validate(planner, val, mask_prob=p.mask_prob)
+            v = validate(fast, val, mask_prob=p.mask_prob)
             score = v["sap_acc"] + v["mlm_acc"]
-            v_shuf = validate(planner, val_shuffled, mask_prob=p.mask_prob)
+            v_shuf = validate(fast, val_shuffled, mask_prob=p.mask_prob)
             row |= {"val/sap_acc": v["sap_acc"], "val/mlm_acc": v["mlm_acc"], "val/score": score,
                     "val/sap_acc_shuffled_text": v_shuf["sap_acc"]}
             if score > best:

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 from etp_rl.collectors import group_rollout
-from etp_rl.models import freeze, make_actor
+from etp_rl.models import PrecisionPlanner, freeze, make_actor, updated_by
 from etp_rl.objectives import GroupAdvantage, GRPOLoss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
@@ -52,7 +52,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt = resume_or_init(ctx, cfg, planner)
     broadcast_module(planner)
     freeze(planner, trainable=list(r.trainable), dropout_in_frozen=r.dropout_in_frozen)
-    actor = make_actor(planner, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
+    fast = PrecisionPlanner(planner)  # bf16 / text-cache settings of cfg.model
+    actor = make_actor(fast, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
     loss_fn = GRPOLoss(actor, **OmegaConf.to_container(r.loss, resolve=True))  # reference = actor now (SFT)
     if ckpt is not None:
         loss_fn.load_state_dict(ckpt["loss"])  # restores the frozen reference too
@@ -99,6 +100,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             grad_norm = (torch.nn.utils.clip_grad_norm_(trainable, o.max_grad_norm) if o.max_grad_norm
                          else torch.tensor(float("nan")))
             optimizer.step()
+            fast.invalidate(updated_by(optimizer))
         scheduler.step()
         # --- log
         valid = batch["collector", "mask"]

@@ -21,7 +21,7 @@ from torchrl.weight_update import SharedMemWeightSyncScheme
 from tqdm.auto import tqdm
 
 from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
-from etp_rl.models import make_actor
+from etp_rl.models import PrecisionPlanner, make_actor, updated_by
 from etp_rl.objectives.dagger import DAggerLoss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
@@ -49,7 +49,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     planner = build_planner(cfg, env)
     ckpt = resume_or_init(ctx, cfg, planner)
     broadcast_module(planner)
-    actor = make_actor(planner)
+    fast = PrecisionPlanner(planner)  # bf16 / text-cache settings of cfg.model
+    actor = make_actor(fast)
     loss_fn = DAggerLoss(actor)
     o = s.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
@@ -109,6 +110,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if o.max_grad_norm:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
+        fast.invalidate(updated_by(optimizer))
         scheduler.step()
         if k > 1:
             collector.update_policy_weights_()

@@ -18,6 +18,7 @@ max_visited: 16         # Nv >= max_steps
 max_ghosts: 48          # Ng ghost slots (consumed ones are reused)
 max_ghost_obs: 8        # M (node, view) observations kept per ghost
 max_path_len: 512       # low-level positions recorded per episode
+map_backend: numba      # topological map: numba (kernels) | torch (readable reference); the same maps
 sim:
   forward_step_m: 0.25
   turn_angle_deg: 15.0  # 30 for RxR-CE

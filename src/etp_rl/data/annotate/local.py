@@ -16,10 +16,11 @@ from typing import Sequence
 
 import numpy as np
 
+from ..turns import turn_class
 from .records import AnnotationRequest, AnnotationResponse, Landmark, ViewpointTruth
 from .segmentation import SubTask
 
-__all__ = ["LocalAnnotator", "turn_phrase_class"]
+__all__ = ["LocalAnnotator"]
 
 _TURN = {
     "straight": (["walk straight", "go straight", "continue forward", "keep going ahead", "head straight"]),
@@ -29,6 +30,7 @@ _TURN = {
     "right": (["turn right", "make a right", "go right", "take a right turn"]),
     "sharp_left": (["turn sharply left", "make a hard left", "turn back to the left"]),
     "sharp_right": (["turn sharply right", "make a hard right", "turn back to the right"]),
+    "around": (["turn around", "turn all the way around", "turn back the way you came"]),
 }
 _ENTER = ["enter the {r}", "walk into the {r}", "go into the {r}", "step into the {r}", "move into the {r}"]
 _STAIRS = {1: ["go up the stairs", "climb the stairs", "walk up the staircase"],
@@ -39,20 +41,6 @@ _AT = ["at the {l}", "near the {l}", "beside the {l}"]
 _STOP = ["stop next to the {l}", "wait by the {l}", "stop in front of the {l}", "come to a stop near the {l}"]
 _STOP_ROOM = ["stop in the {r}", "wait inside the {r}", "stop once you are in the {r}"]
 _THEN = [", then ", " and ", ". Then ", ", and then "]
-
-
-def turn_phrase_class(rel_yaw: float) -> str:
-    """Bin a relative yaw (radians, + = left) into a turn class."""
-    d = float(np.degrees(rel_yaw))
-    a = abs(d)
-    side = "left" if d > 0 else "right"
-    if a < 20:
-        return "straight"
-    if a < 60:
-        return f"slight_{side}"
-    if a < 125:
-        return side
-    return f"sharp_{side}"
 
 
 def _lm(l: Landmark) -> str:
@@ -112,7 +100,7 @@ class LocalAnnotator:
         truth: tuple[ViewpointTruth, ...] = r.truth  # type: ignore[assignment]
         moves = []
         for i in range(t.start, t.end):
-            turn = turn_phrase_class(r.rel_next[i])
+            turn = turn_class(r.rel_next[i])
             side = "left" if "left" in turn else "right" if "right" in turn else "front"
             at = next((l for l in truth[i].landmarks if l.side == side), None) if side != "front" else None
             past = next((l for l in truth[i + 1].landmarks if l.side == "front"), None)

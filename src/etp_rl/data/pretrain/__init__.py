@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from .builder import FORMAT_VERSION, SourceSpec, build_pretrain_set, mixture_counts
 from .dataset import PretrainSet
+from .mixture import FORMAT_VERSION, SourceSpec, build_pretrain_set, mixture_counts
 from .record import TASK_AUGMENTED, TASK_R2R, TASK_RXR, PretrainRecord
 from .sources import PretrainSetConfig, SourceConfig, episode_records, episodes_source, sources_from_config
 

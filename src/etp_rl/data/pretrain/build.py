@@ -22,7 +22,7 @@ from typing import Any, Sequence
 import yaml
 from omegaconf import OmegaConf
 
-from .builder import build_pretrain_set
+from .mixture import build_pretrain_set
 from .sources import PretrainSetConfig, SourceConfig, sources_from_config
 
 __all__ = ["load_set_config", "build_from_config", "main"]

@@ -9,7 +9,7 @@ from typing import Iterator, Sequence
 import numpy as np
 import torch
 
-from .builder import FORMAT_VERSION, MANIFEST
+from .mixture import FORMAT_VERSION, MANIFEST
 from .record import PretrainRecord
 from .shards import Shard
 

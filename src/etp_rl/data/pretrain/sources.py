@@ -9,7 +9,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from ..episode import VLNEpisode
-from .builder import SourceSpec
+from .mixture import SourceSpec
 from .record import PretrainRecord
 
 __all__ = ["episode_records", "episodes_source", "SourceConfig", "PretrainSetConfig", "sources_from_config"]

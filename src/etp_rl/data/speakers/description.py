@@ -12,32 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..annotate.records import ViewpointTruth
+from ..turns import turn_class
 
 __all__ = ["LandmarkMention", "PathDescription", "PathSegment", "turn_class"]
 
 Vec3 = tuple[float, float, float]
-
-
-def turn_class(rel_yaw_rad: float) -> str:
-    """Bin a relative yaw (radians, + = left, wrapped to (-pi, pi]) into a turn class.
-
-    ``straight`` (< 20 deg), ``slight_left/right`` (< 60), ``left/right`` (< 125), ``sharp_left/right`` (< 160),
-    ``around`` (>= 160).
-    """
-    import math
-
-    d = math.degrees(rel_yaw_rad)
-    a = abs(d)
-    side = "left" if d > 0 else "right"
-    if a < 20:
-        return "straight"
-    if a < 60:
-        return f"slight_{side}"
-    if a < 125:
-        return side
-    if a < 160:
-        return f"sharp_{side}"
-    return "around"
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ..annotate.local import turn_phrase_class
 from ..annotate.records import ViewpointTruth
+from ..turns import turn_class
 from .description import PathDescription
 
 __all__ = ["HallucinatingSpeaker", "HallucinationConfig", "Hallucinations"]
@@ -122,7 +122,7 @@ class HallucinatingSpeaker:
 
         clauses = []
         for i in range(n - 1):
-            turn = turn_phrase_class(rel_next[i])
+            turn = turn_class(rel_next[i], around=False)  # RxR-like's classes (see turn_class)
             if turn != "straight":
                 cnt["t"] += 1
                 if rng.random() < c.turn_rate:

@@ -12,8 +12,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ..annotate.local import turn_phrase_class
 from ..annotate.records import Landmark, ViewpointTruth
+from ..turns import turn_class
 from .description import PathDescription
 
 __all__ = ["RxRLikeSpeaker"]
@@ -90,7 +90,7 @@ class RxRLikeSpeaker:
         around = [f"{_a(_lm(l)) if rng.random() < 0.5 else 'the ' + _lm(l)} {_SIDE[l.side]}" for l in first.landmarks[:2]]
         out = [f"You are standing in the {first.room}" + (f", with {' and '.join(around)}" if around else "") + "."]
         for i in range(n - 1):
-            turn = turn_phrase_class(rel_next[i])
+            turn = turn_class(rel_next[i], around=False)  # sided turn-arounds (see turn_class)
             s = pick(_TURN[turn])
             side_lm = next((l for l in truth[i].landmarks if l.side in turn), None) if turn != "straight" else None
             if side_lm is not None:

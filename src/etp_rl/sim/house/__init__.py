@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from etp_rl.sim.house.generator import generate_house
 from etp_rl.sim.house.geodesic import GeodesicGrid
+from etp_rl.sim.house.house_generator import generate_house
 from etp_rl.sim.house.house_sim import HEATMAP_ANGLES, HEATMAP_DISTANCES, RENDERERS, HouseAssets, HouseSim
 from etp_rl.sim.house.layout import Door, House, HouseObject, Room
 from etp_rl.sim.house.occupancy import OccupancyGrid, occupancy_grid

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from etp_rl.paths import envs_root
-from etp_rl.sim.house.generator import generate_house
+from etp_rl.sim.house.house_generator import generate_house
 from etp_rl.sim.house.layout import House
 
 __all__ = ["SPLITS", "World", "load_world", "parse_scene_id"]

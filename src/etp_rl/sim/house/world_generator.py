@@ -1,6 +1,6 @@
 """Generate a house world's episode files, deterministically, in one command.
 
-    python -m etp_rl.sim.house.generate --world house_default
+    python -m etp_rl.sim.house.world_generator --world house_default
 
 Writes, under ``envs/<world>/``: ``r2r/{split}/{split}.json.gz`` + ``{split}_gt.json.gz`` (R2R-CE format,
 concise speaker, R2R-CE agent: radius 0.10 m, 15 deg turns), ``rxr/{split}/{split}_guide.json.gz`` +
@@ -26,7 +26,7 @@ from etp_rl.data.episode import Instruction, VLNEpisode
 from etp_rl.data.speakers import ConciseSpeaker, RxRLikeSpeaker
 from etp_rl.data.vlnce_files import save_episodes, save_gt
 from etp_rl.sim.base import SimSettings
-from etp_rl.sim.house.episodes import draw_r2r, draw_rxr, follow_paths, make_episodes
+from etp_rl.sim.house.episode_sampler import draw_r2r, draw_rxr, follow_paths, make_episodes
 from etp_rl.sim.house.house_sim import HouseSim
 from etp_rl.sim.house.topdown import save_panorama_strip, save_topdown
 from etp_rl.sim.house.world import SPLITS, load_world

@@ -16,7 +16,7 @@ import pytest
 
 _PROBE = """
 import json, resource, torch
-from etp_rl.models import keep_freed_cpu_memory
+from etp_rl.runtime import keep_freed_cpu_memory
 ok = keep_freed_cpu_memory()
 n = 48 * 2**20 // 4  # 48 MiB: above glibc's largest adaptive mmap threshold (32 MiB)
 faults = []
