@@ -53,7 +53,7 @@ from etp_rl.envs.contract import (
     ObsDims,
     synthetic_observation,
 )
-from etp_rl.models import TEXT_EMBEDS, ETPPlanner, PlannerConfig, make_tokenizer, tokenize
+from etp_rl.models import TEXT_EMBEDS, ETPPlanner, PlannerConfig, PrecisionPlanner, make_tokenizer, tokenize
 from etp_rl.paths import data_root
 
 CONF = Path(etp_rl.__file__).parent / "conf" / "model"
@@ -167,11 +167,12 @@ def bench_speed_bf16(names, batches, reps, reps_paper, check_b=4):
                        bf16_inference=True)
         torch.manual_seed(0)
         p = ETPPlanner(cfg).eval()
+        fast = PrecisionPlanner(p)  # bf16_inference: the batched side on the cached bf16 weight copy
         p16 = copy.deepcopy(p).to(torch.bfloat16)
         r = reps_paper if name == "paper" else reps
         td = make_batch(cfg, check_b, seed=1)
         with torch.no_grad():
-            a, b, c = p(td), per_sample_logits(p16, td), per_sample_logits(p, td)
+            a, b, c = fast(td), per_sample_logits(p16, td), per_sample_logits(p, td)
         fin = torch.isfinite(a)
         res0 = {"err_bf16_batched_vs_ps": float((a[fin] - b[fin]).abs().max()),
                 "err_bf16_batched_vs_fp32": float((a[fin] - c[fin]).abs().max())}
@@ -180,7 +181,7 @@ def bench_speed_bf16(names, batches, reps, reps_paper, check_b=4):
 
             def fwd_batched():
                 with torch.no_grad():
-                    p(td)
+                    fast(td)
 
             def fwd_single():
                 with torch.no_grad():
@@ -376,6 +377,7 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
     cfg = load_cfg(name, dropout=0.0, attn_dropout=0.0, task_drop_prob=0.0, text_cache=False)
     torch.manual_seed(0)
     p = ETPPlanner(cfg).eval()
+    fast = PrecisionPlanner(p)  # the precision switches of p.cfg act through the wrapper
     td = make_batch(cfg, B, seed=7, text_len=L, nodes=nodes, max_text_len=L)
     tgt = td[EXPERT_ACTION]
     ids, mask, task = td[INPUT_IDS], td[ATTENTION_MASK], td[TASK_ID]
@@ -401,7 +403,7 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
         def navbwd(on=on):
             p.zero_grad(set_to_none=True)
             p.cfg.autocast_bf16 = on
-            nll(p(td_te), tgt).backward()
+            nll(fast(td_te), tgt).backward()
             p.cfg.autocast_bf16 = False
 
         fns.update({f"text_{prec}": enc, f"nav_fwd_{prec}": nav, f"nav_fwdbwd_{prec}": navbwd})
@@ -409,12 +411,11 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
         grads[prec] = {n: q.grad.clone() for n, q in p.named_parameters() if q.grad is not None}
         p.cfg.autocast_bf16 = on
         with torch.no_grad():
-            res[f"logits_{prec}"] = p(td)  # full forward (text + navigation) under the config switch
+            res[f"logits_{prec}"] = fast(td)  # full forward (text + navigation) under the config switch
     p.cfg.autocast_bf16 = False
     # bf16 weights (``bf16_inference``): the same module code on a bf16 copy, no autocast. A bf16 deep copy with
     # the path's flag set gives the text / navigation split; the full forward uses the real config switch.
-    p16 = copy.deepcopy(p).to(torch.bfloat16)
-    p16._in_bf16 = True
+    p16 = copy.deepcopy(p).to(torch.bfloat16)  # the plain planner runs in its weights' dtype
     with torch.no_grad():
         text16, tmask16 = p16.encode_text(ids, mask, task)
 
@@ -430,15 +431,15 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
         def f():
             p.cfg.autocast_bf16, p.cfg.bf16_inference = ac, w
             with torch.no_grad():
-                p(td)
+                fast(td)
             p.cfg.autocast_bf16 = p.cfg.bf16_inference = False
         return f
 
     def navbwd_w():  # ``bf16_training``: differentiable bf16 cast of the weights, fp32 gradients
         p.zero_grad(set_to_none=True)
-        p._bf16.clear()  # as after an optimizer step: every weight changed, so every one is cast again
+        fast.invalidate()  # as after an optimizer step: every weight changed, so every one is cast again
         p.cfg.bf16_training = True
-        nll(p(td_te), tgt).backward()
+        nll(fast(td_te), tgt).backward()
         p.cfg.bf16_training = False
 
     navbwd_w()
@@ -463,7 +464,7 @@ def bench_bf16(name, B, reps, L=80, nodes=30):
                 "full_fwd_bf16": full(True, False), "full_fwd_bf16w": full(False, True)})
     p.cfg.bf16_inference = True
     with torch.no_grad():
-        res["logits_bf16w"] = p(td)
+        res["logits_bf16w"] = fast(td)
     p.cfg.bf16_inference = False
     for k, v in timed(fns, reps).items():
         res[k + "_ms"], res[k + "_median_ms"] = v["min_ms"], v["median_ms"]

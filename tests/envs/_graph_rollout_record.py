@@ -1,9 +1,9 @@
 """Fixed-seed R2R graph-world TopoNavEnv rollouts reduced to comparable records (the graph env speed-up test).
 
 Same reduction as ``_rollout_record`` (every leaf of every step tensordict, small tensors verbatim, large ones
-hashed), for the first val_unseen R2R-CE episodes on the real MP3D graphs. ``python
-tests/envs/_graph_rollout_record.py OUT.pkl.gz`` writes the records of every case (run it with ``PYTHONPATH``
-pointing at another checkout's ``src`` to record that code).
+hashed), for the first val_unseen R2R-CE episodes on the real MP3D graphs. ``PYTHONPATH=src python
+tests/envs/_graph_rollout_record.py tests/envs/data/graph_env_rollouts.pkl.gz`` writes the records of every case:
+the golden file (point ``PYTHONPATH`` at another checkout's ``src`` to record that code).
 """
 
 from __future__ import annotations
@@ -27,14 +27,15 @@ CASES: dict[str, tuple[dict, int, int, int, str]] = {
 }
 
 
-def record(name: str) -> dict:
-    return one_thread(_record, name)
+def record(name: str, **extra) -> dict:
+    """The records of case ``name``; ``extra`` env overrides (e.g. ``map_backend="torch"``)."""
+    return one_thread(_record, name, extra)
 
 
-def _record(name: str) -> dict:
+def _record(name: str, extra: dict) -> dict:
     over, B, steps, n_eps, policy = CASES[name]
     es, _ = load_graph_split("val_unseen", limit=n_eps)
-    env = make_r2r_graph_env("val_unseen", B, episodes=es, schedule="shuffle", seed=0, **over)
+    env = make_r2r_graph_env("val_unseen", B, episodes=es, schedule="shuffle", seed=0, **over, **extra)
     sim = env.sim
     fp = {"scenes": list(es.scene_ids), "start": _digest(es.start_pos), "goal": _digest(es.goal)}
     gen = torch.Generator().manual_seed(0)

@@ -1,12 +1,13 @@
-"""Fixed-seed house-world TopoNavEnv rollouts reduced to comparable records (the env speed-up invariance test).
+"""Fixed-seed house-world TopoNavEnv rollouts reduced to comparable records (``test_house_env_invariance``).
 
-``record(name)`` plays one of ``CASES`` (random legal actions from a seeded generator, resets included) and
+``record(name, **overrides)`` plays one of ``CASES`` (random legal actions from a seeded generator, resets included) and
 returns ``{"fingerprint": ..., "steps": [...]}``: per step, every leaf of the step tensordict (small tensors
 verbatim, large ones as a SHA-256 of their bytes + dtype + shape), plus the simulator poses, collision counters,
 the recorded low-level path and the low-level step count. Bit-identical rollouts give equal records.
 
-``python tests/envs/_rollout_record.py OUT.pkl.gz`` writes the records of every case (gzipped pickle) (run it with ``PYTHONPATH``
-pointing at another checkout's ``src`` to record that code).
+``PYTHONPATH=src python tests/envs/_rollout_record.py tests/envs/data/house_env_rollouts.pkl.gz`` writes the
+records of every case (gzipped pickle): the golden file (point ``PYTHONPATH`` at another checkout's ``src`` to
+record that code).
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ def _reduce(t: torch.Tensor) -> tuple | str:
     return str(t.dtype), tuple(t.shape), t.view(torch.uint8).numpy().tobytes() if t.numel() else b""
 
 
-def make_case_env(name: str):
+def make_case_env(name: str, **extra):
     over, B, steps, n_eps = CASES[name]
-    c = env_config({"split": "val_unseen", "num_envs": B, "schedule": "shuffle", **over})
+    c = env_config({"split": "val_unseen", "num_envs": B, "schedule": "shuffle", **over, **extra})
     sim, eps, gt = WORLDS["house"](c, B, "val_unseen")
     env = make_env(c, sim=sim, episodes=list(eps)[:n_eps], gt=gt, seed=0)
     return env, steps
@@ -69,12 +70,13 @@ def one_thread(fn, *args):
         torch.set_num_threads(threads)
 
 
-def record(name: str) -> dict:
-    return one_thread(_record, name)
+def record(name: str, **extra) -> dict:
+    """The records of case ``name``; ``extra`` env config overrides (e.g. ``map_backend="torch"``)."""
+    return one_thread(_record, name, extra)
 
 
-def _record(name: str) -> dict:
-    env, steps = make_case_env(name)
+def _record(name: str, extra: dict) -> dict:
+    env, steps = make_case_env(name, **extra)
     sim = env.sim
     fp = {"scenes": list(env.episodes.scene_ids), "start": _digest(env.episodes.start_pos),
           "goal": _digest(env.episodes.goal)}

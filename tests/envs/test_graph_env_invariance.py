@@ -1,10 +1,16 @@
-"""The R2R graph-world TopoNavEnv gives bit-identical fixed-seed rollouts to the code before its speed-up.
+"""The R2R graph-world TopoNavEnv's fixed-seed rollouts: equal to the golden records, and the same with the
+readable torch topological map (``map_backend="torch"``) as with the numba kernels.
 
-``data/graph_rollouts_before.pkl.gz`` was recorded with commit 2d82425 (before the numba map update, the numba
-FastDTW and the node-index geodesics) by ``python tests/envs/_graph_rollout_record.py
-data/graph_rollouts_before.pkl.gz``: random legal actions with teleport, random actions with control and noisy /
-dropped oracle waypoints, and the expert, with resets. Every key of every step (observations, rewards, expert
-actions, metrics incl. nDTW at episode end, done flags), the poses and the recorded path must match.
+``data/graph_env_rollouts.pkl.gz`` holds the records of ``_graph_rollout_record.CASES`` (random legal actions
+with teleport, random actions with control and noisy / dropped oracle waypoints, the expert; resets included):
+every key of every step (observations, rewards, expert actions, metrics incl. nDTW at episode end, done flags),
+the poses and the recorded path, bit for bit. Large float tensors are stored as hashes, so the file is tied to the
+CPU kernels that rounded them: regenerate it when a change is meant to alter rollouts (say so in the commit), or
+on a machine whose torch/BLAS kernels round differently, with
+
+    PYTHONPATH=src python tests/envs/_graph_rollout_record.py tests/envs/data/graph_env_rollouts.pkl.gz
+
+(run it on the code before a change, then the change must keep this test passing).
 """
 
 from __future__ import annotations
@@ -26,20 +32,35 @@ pytestmark = pytest.mark.skipif(
 sys.path.insert(0, str(Path(__file__).parent))
 import _graph_rollout_record as R
 
-FIXTURE = Path(__file__).parent / "data" / "graph_rollouts_before.pkl.gz"
+GOLDEN = Path(__file__).parent / "data" / "graph_env_rollouts.pkl.gz"
 
 
 @pytest.fixture(scope="module")
-def before() -> dict:
-    with gzip.open(FIXTURE, "rb") as f:
+def golden() -> dict:
+    with gzip.open(GOLDEN, "rb") as f:
         return pickle.load(f)
 
 
+def _ended(rec: dict) -> int:
+    return sum(bool(s["next/done"][2] != bytes(len(s["next/done"][2]))) for s in rec["steps"])
+
+
 @pytest.mark.parametrize("case", list(R.CASES))
-def test_graph_rollout_bit_identical_to_before(before, case):
+def test_graph_rollout_equals_golden_records(golden, case):
     now = R.record(case)
-    assert now["fingerprint"] == before[case]["fingerprint"], "the val_unseen episodes differ from the fixture's"
-    n_done = sum(bool(s["next/done"][2] != bytes(len(s["next/done"][2]))) for s in now["steps"])
-    assert n_done > 0, "no episode ended: the metrics at episode end are not covered"
-    diffs = R.compare(before[case], now)
+    assert now["fingerprint"] == golden[case]["fingerprint"], "the val_unseen episodes differ from the golden file's"
+    assert _ended(now) > 0, "no episode ended: the metrics at episode end are not covered"
+    diffs = R.compare(golden[case], now)
     assert not diffs, f"{case}: {len(diffs)} differences, first: {diffs[:8]}"
+
+
+def test_torch_map_backend_gives_the_same_graph_rollout():
+    """Reference vs backend at the env level, on the graph world (up to 13 candidates per step, many merges)."""
+    now = R.record("teleport_random")
+    assert _ended(now) > 0
+    diffs = R.compare(now, R.record("teleport_random", map_backend="torch"))
+    assert not diffs, f"{len(diffs)} differences, first: {diffs[:8]}"
+
+
+if __name__ == "__main__":
+    pytest.main([__file__])

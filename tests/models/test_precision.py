@@ -70,14 +70,22 @@ def test_text_cache_held_until_invalidated():
     assert rows == [3, 3, 3]
 
 
+@torch.no_grad()
+def _logits_with(f: PrecisionPlanner, td, **switches) -> torch.Tensor:
+    """No-grad logits with the given ``cfg`` switches on (off again afterwards)."""
+    for k, v in switches.items():
+        setattr(f.cfg, k, v)
+    try:
+        return f(td)
+    finally:
+        for k in switches:
+            setattr(f.cfg, k, False)
+
+
 def test_bf16_autocast_close_to_fp32():
-    p, f = _fast()
+    _, f = _fast()
     td = obs(4, seed=8)
-    with torch.no_grad():
-        l32 = f(td)
-        p.cfg.autocast_bf16 = True
-        l16 = f(td)
-        p.cfg.autocast_bf16 = False
+    l32, l16 = _logits_with(f, td), _logits_with(f, td, autocast_bf16=True)
     fin = torch.isfinite(l32)
     assert l16.dtype == torch.float32
     assert (l16[fin] - l32[fin]).abs().max() < 0.05

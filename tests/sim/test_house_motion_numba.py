@@ -1,5 +1,5 @@
-"""The fused numba sub-step check of ``motion._free_fraction`` gives the same bits as the torch broadcast it
-replaced (kept here as the reference), on random poses near walls and furniture of real houses."""
+"""The fused numba sub-step check of ``motion._free_fraction`` gives the same bits as the torch broadcast
+``motion.free_fraction_torch`` (the reference), on random poses near walls and furniture of real houses."""
 
 from __future__ import annotations
 
@@ -11,17 +11,8 @@ import torch
 
 from etp_rl.sim.house import HouseSim
 from etp_rl.sim.house.motion import _free_fraction
+from etp_rl.sim.house.motion import free_fraction_torch as _free_fraction_torch
 from etp_rl.sim.house.occupancy import clearance_torch
-
-
-def _free_fraction_torch(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
-    """The torch implementation before the numba kernel (reference)."""
-    t = torch.arange(1, n + 1, dtype=torch.float32) / n
-    px = x0[:, None] + mx[:, None] * t
-    pz = z0[:, None] + mz[:, None] * t
-    ok = clearance_torch(rects, valid, px, pz) >= radius - 1e-6
-    prefix = torch.cumprod(ok.to(torch.int32), dim=1)
-    return prefix.sum(1).float() / n
 
 
 @pytest.mark.parametrize("radius", [0.1, 0.18, 0.3])

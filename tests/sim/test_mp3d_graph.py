@@ -14,6 +14,7 @@ from etp_rl.data.mp3d_connectivity import MissingDataError, load_scan_graph, sce
 from etp_rl.paths import data_root
 from etp_rl.sim.base import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from etp_rl.sim.mp3d import MP3DGraphSim, heading_to_yaw, yaw_to_target
+from etp_rl.sim.mp3d.nearest import nearest_nodes_torch
 
 ROOT = data_root()
 pytestmark = pytest.mark.skipif(
@@ -176,20 +177,7 @@ def test_snapping_and_bad_input(sim):
 
 
 def _torch_nearest(pk, scan: torch.Tensor, pts: torch.Tensor, floor_tol_m: float):
-    """``PackedGraphs.nearest_nodes`` as first written in torch (one dense search per building), ``pts`` [P,3]."""
-    node, err, dyo = torch.empty(len(pts), dtype=torch.long), torch.empty(len(pts)), torch.empty(len(pts))
-    for s in scan.unique().tolist():
-        sel = (scan == s).nonzero().squeeze(1)
-        p = pts[sel]
-        off, n = int(pk.node_off[s]), int(pk.n_nodes[s])
-        pos = pk.floor[off : off + n]
-        dxz = torch.cdist(p[:, [0, 2]], pos[:, [0, 2]], compute_mode="donot_use_mm_for_euclid_dist")
-        dy = p[:, 1:2] - pos[None, :, 1]
-        cost = torch.where(dy.abs() > floor_tol_m, 1e6 + dxz + dy.abs(), dxz)
-        best = cost.argmin(1)
-        r = torch.arange(len(sel))
-        node[sel], err[sel], dyo[sel] = best, dxz[r, best], dy[r, best]
-    return node, err, dyo
+    return nearest_nodes_torch(pk.floor, pk.node_off, pk.n_nodes, scan, pts, floor_tol_m)
 
 
 def test_nearest_kernel_equals_torch_search(sim):

@@ -18,8 +18,9 @@ import numpy as np
 import torch
 
 from etp_rl.sim.base import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+from etp_rl.sim.house.occupancy import clearance_torch
 
-__all__ = ["forward_vectors", "step_motion", "turned_yaw"]
+__all__ = ["forward_vectors", "free_fraction_torch", "step_motion", "turned_yaw"]
 
 _SUB_M = 0.01
 
@@ -66,12 +67,22 @@ def _free_count_kernel(rects, valid, x0, z0, mx, mz, thr, n):  # pragma: no cove
     return out
 
 
+def free_fraction_torch(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
+    """``_free_fraction`` as a [K,n,N] torch broadcast: the readable reference of the numba kernel (same bits)."""
+    t = torch.arange(1, n + 1, dtype=torch.float32) / n
+    px = x0[:, None] + mx[:, None] * t
+    pz = z0[:, None] + mz[:, None] * t
+    ok = clearance_torch(rects, valid, px, pz) >= radius - 1e-6  # sub-step s free
+    prefix = torch.cumprod(ok.to(torch.int32), dim=1)  # free up to s
+    return prefix.sum(1).float() / n
+
+
 def _free_fraction(rects, valid, x0, z0, mx, mz, radius, n) -> torch.Tensor:
     """Largest fraction t in {0, 1/n, ..., 1} such that every sub-step up to t is free: [K].
 
     Sub-step s is at ``(x0, z0) + (s / n) (mx, mz)``; free = exact clearance (``occupancy.clearance_torch``)
-    >= radius - 1e-6. One fused numba loop (~10x faster than the [K,n,N] torch broadcast; same bits, checked
-    against the torch form in ``tests/sim/test_house_motion_numba.py``).
+    >= radius - 1e-6. One fused numba loop (~10x faster than the [K,n,N] torch broadcast ``free_fraction_torch``;
+    same bits, checked in ``tests/sim/test_house_motion_numba.py``).
     """
     if not x0.numel():
         return torch.zeros(0)

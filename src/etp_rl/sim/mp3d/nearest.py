@@ -6,17 +6,38 @@ geodesics, the snapped starts of new episodes). The kernel gives the same answer
 distance is the float32 fma chain of torch's ``cdist`` (``donot_use_mm_for_euclid_dist``), the off-floor cost
 ``1e6 + dxz + |dy|`` is summed in float32 in the same order, and the first minimum wins. A point bit-equal to
 the previous one of the same scan reuses its answer (dead ghost slots are runs of zeros).
-``tests/sim/test_mp3d_graph.py`` compares it with the torch search.
+``nearest_nodes_torch`` is that torch search, the readable reference; ``tests/sim/test_mp3d_graph.py`` checks
+the two bit-equal.
 """
 
 from __future__ import annotations
 
 import numba
 import numpy as np
+import torch
 
 from etp_rl._numba_fma import norm32
 
-__all__ = ["nearest_nodes_into"]
+__all__ = ["nearest_nodes_into", "nearest_nodes_torch"]
+
+
+def nearest_nodes_torch(floor: torch.Tensor, node_off: torch.Tensor, n_nodes: torch.Tensor, scan: torch.Tensor,
+                        pts: torch.Tensor, floor_tol_m: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The kernel's answer in torch (one dense search per building): ``pts`` [P,3] in buildings ``scan`` [P];
+    returns local node [P], horizontal error [P], vertical offset point.y - node.y [P]."""
+    node, err, dyo = torch.empty(len(pts), dtype=torch.long), torch.empty(len(pts)), torch.empty(len(pts))
+    for s in scan.unique().tolist():
+        sel = (scan == s).nonzero().squeeze(1)
+        p = pts[sel]
+        off, n = int(node_off[s]), int(n_nodes[s])
+        pos = floor[off : off + n]
+        dxz = torch.cdist(p[:, [0, 2]], pos[:, [0, 2]], compute_mode="donot_use_mm_for_euclid_dist")
+        dy = p[:, 1:2] - pos[None, :, 1]
+        cost = torch.where(dy.abs() > floor_tol_m, 1e6 + dxz + dy.abs(), dxz)  # off the floor: last resort
+        best = cost.argmin(1)
+        r = torch.arange(len(sel))
+        node[sel], err[sel], dyo[sel] = best, dxz[r, best], dy[r, best]
+    return node, err, dyo
 
 
 @numba.njit(cache=True, nogil=True)
