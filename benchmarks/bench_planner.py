@@ -501,7 +501,7 @@ def main() -> None:
     ap.add_argument("--bf16-config", default="paper")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--keep-freed-memory", action="store_true",
-                    help="models.keep_freed_cpu_memory() first (glibc keeps large freed blocks: no page faults)")
+                    help="runtime.keep_freed_cpu_memory() first (glibc keeps large freed blocks: no page faults)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if args.keep_freed_memory:

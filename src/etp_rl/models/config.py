@@ -63,7 +63,9 @@ class PlannerConfig:
     dropout_in_frozen: bool = True
     """Dropout active inside frozen parts when the planner is in train mode. Reference: true (spec §8.3)."""
     text_cache: bool = True
-    """Reuse text embeddings across steps of an episode when gradients are off (collection)."""
+    """Reuse text embeddings across steps of an episode when gradients are off (collection). This and the three
+    precision switches below are read by ``models.precision.PrecisionPlanner`` (the stages wrap the planner in
+    it); ``ETPPlanner`` itself always runs in its weights' dtype, without a cache."""
     text_packing: bool = True
     """Text encoder layers run their projections/FFN on real tokens only (packed); false = padded compute."""
     autocast_bf16: bool = False
