@@ -3,7 +3,9 @@ it, each 48 MiB tensor here faults all of its 12k pages again).
 
 Measured in a fresh interpreter, the way the function is meant to be used (called at process start): in a long
 test process the heap may no longer grow in place (other mappings above it), and glibc then serves even
-below-threshold blocks with mmap, whatever the thresholds.
+below-threshold blocks with mmap, whatever the thresholds. Which imports precede the call matters too: measured
+here, with only torch (or the models layer, then the runtime layer) loaded the block was mmapped again in about
+half of the runs; with the runtime, then the models layer loaded (the probe's order) it was reused in 6 of 6.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import pytest
 _PROBE = """
 import json, resource, torch
 from etp_rl.runtime import keep_freed_cpu_memory
+import etp_rl.models  # a stage has the models layer loaded when it calls it
 ok = keep_freed_cpu_memory()
 n = 48 * 2**20 // 4  # 48 MiB: above glibc's largest adaptive mmap threshold (32 MiB)
 faults = []
