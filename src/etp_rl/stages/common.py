@@ -1,11 +1,10 @@
-"""Pieces every stage uses: the run folder, env/planner construction, checkpoint loading, evaluation.
+"""Pieces every stage uses: the run folder, env/planner construction, planner weights, evaluation.
 
 Kept here (not in each stage) so each stage file reads top to bottom as one loop (STYLE §7).
 """
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -20,15 +19,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from etp_rl.envs import METRIC_KEYS, TopoNavEnv
-from etp_rl.envs.factory import WORLDS, env_config, make_env
+from etp_rl.envs.factory import env_config, make_env
+from etp_rl.envs.selection import subset_of
 from etp_rl.models import ETPPlanner, make_planner
-from etp_rl.runtime import load_checkpoint, seed_everything
+from etp_rl.config.validation import check_config
+from etp_rl.runtime import load_checkpoint, lock_run_folder, seed_everything
 from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
-    "evaluate", "selection_score", "aggregate_rows", "env_state", "load_env_state", "restore_training_state", "resume_or_init",
-    "derangement",
+    "evaluate", "selection_score", "aggregate_rows", "derangement",
 ]
 
 log = logging.getLogger(__name__)
@@ -40,6 +40,7 @@ class RunContext:
     resume: bool
     rank: int = 0
     world_size: int = 1
+    keep_checkpoints: int = 2
 
     @property
     def is_main(self) -> bool:
@@ -65,31 +66,20 @@ def _hydra_output_dir() -> Path | None:
 
 
 def start_run(cfg: DictConfig) -> RunContext:
-    """Join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's, or ``cfg.run_dir``) and
-    write the resolved config before step 1 (rank 0)."""
+    """Check the whole config, join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's,
+    or ``cfg.run_dir``), lock it and write the resolved config before step 1 (rank 0)."""
+    check_config(cfg)  # every key's type and range, before any expensive work
     rank, world = init_distributed()
     if cfg.get("num_threads"):
         torch.set_num_threads(int(cfg.num_threads))
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
-        run_dir.mkdir(parents=True, exist_ok=True)
+        lock_run_folder(run_dir)  # a second run in this folder fails here, naming the process that holds it
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         log.info("run folder: %s", run_dir)
     seed_everything(int(cfg.seed) + rank)
-    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world)
-
-
-def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:
-    """The paper's 90/10 split of the training episodes, by trajectory (all instructions of a path together).
-
-    ``subset``: ``"all"``, ``"sft"`` (buckets ``rft_buckets..9``: 90 %) or ``"rft"`` (the other 10 %).
-    """
-    if subset == "all":
-        return True
-    if subset not in ("sft", "rft"):
-        raise ValueError(f"train_subset must be 'all', 'sft' or 'rft', got {subset!r}")
-    bucket = int(hashlib.sha1(str(trajectory_id).encode()).hexdigest(), 16) % num_buckets
-    return (bucket < rft_buckets) == (subset == "rft")
+    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
+                      keep_checkpoints=int(cfg.get("keep_checkpoints", 2)))
 
 
 def build_env(
@@ -99,43 +89,11 @@ def build_env(
 ) -> TopoNavEnv:
     """``make_env(cfg.env)`` on ``split`` with ``num_envs`` slots; ``subset`` picks the 90/10 part of train.
 
-    ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses).
+    ``episodes`` replaces the world's episodes of ``split`` (e.g. a speaker's file over the same houses; no GT).
     """
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
-    if c.name == "r2r_graph":  # real R2R on the MP3D graphs: episodes come tensorised from the graph loader
-        return _build_graph_env(c, subset=subset, seed=seed, episode_filter=episode_filter,
-                                max_episodes=max_episodes, worker_id=worker_id, num_workers=num_workers)
-    if c.name not in WORLDS:
-        raise ValueError(f"env.name={c.name!r} is not a known world; known: {sorted(WORLDS)}")
-    sim, world_episodes, gt = WORLDS[c.name](c, num_envs, split)
-    if episodes is not None:
-        episodes, gt = episodes, None
-    else:
-        episodes = world_episodes
-    eps = [e for e in episodes if subset_of(e.trajectory_id, subset)]
-    if episode_filter is not None:
-        eps = [e for e in eps if episode_filter(e)]
-    if max_episodes > 0:
-        eps = eps[:max_episodes]
-    if not eps:
-        raise ValueError(f"no episodes left in split {split!r} after subset={subset!r}")
-    return make_env(c, sim=sim, episodes=eps, gt=gt, seed=seed, worker_id=worker_id, num_workers=num_workers)
-
-
-def _build_graph_env(c: Any, *, subset: str, seed: int, episode_filter, max_episodes: int, worker_id: int,
-                     num_workers: int) -> TopoNavEnv:
-    from etp_rl.envs.mp3d_graph import load_graph_split, make_r2r_graph_env_from_config  # noqa: PLC0415
-
-    eset, report = load_graph_split(c.split, source=c.graph.source, max_text_len=c.max_text_len, limit=c.graph.limit)
-    log.info("r2r_graph %s: %s", c.split, report.summary())
-    keep = [i for i, e in enumerate(eset.episodes) if subset_of(e.trajectory_id, subset)
-            and (episode_filter is None or episode_filter(e))]
-    if max_episodes > 0:
-        keep = keep[:max_episodes]
-    if not keep:
-        raise ValueError(f"no episodes left in r2r_graph split {c.split!r} after subset={subset!r}")
-    return make_r2r_graph_env_from_config(c, worker_id=worker_id, num_workers=num_workers, seed=seed,
-                                          episodes=eset.subset(keep))
+    return make_env(c, episodes=episodes, seed=seed, worker_id=worker_id, num_workers=num_workers, subset=subset,
+                    episode_filter=episode_filter, max_episodes=max_episodes)
 
 
 def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
@@ -186,13 +144,15 @@ def evaluate(
     *,
     exploration: ExplorationType = ExplorationType.DETERMINISTIC,
     on_episode: Callable[[dict[str, Any], TensorDictBase], None] | None = None,
+    trace: Callable[[dict[str, Any], TensorDictBase, TopoNavEnv], None] | None = None,
     progress: bool = True,
     desc: str = "eval",
 ) -> tuple[dict[str, float], list[dict[str, Any]]]:
     """Play every episode of a sequential-schedule env once; returns (mean metrics, per-episode rows).
 
     ``on_episode(row, env)`` runs right after each batch of episodes ends, while the env still holds their paths
-    (``env.recorder``, row ``"_slot"``), e.g. to append a JSONL row or draw a picture.
+    (``env.recorder``, row ``"_slot"``), e.g. to append a JSONL row or draw a picture. ``trace(row, traj, env)``
+    runs just before it with the batch's rollout ``traj`` [B,T] (``etp_rl.report.TraceWriter``).
     """
     if env.scheduler.mode != "sequential":
         raise ValueError("evaluate() needs an env with schedule='sequential' (every episode exactly once)")
@@ -220,6 +180,8 @@ def evaluate(
             row = {"dataset_index": ds, "episode_id": ep.episode_id, "scene_id": ep.scene_id,
                    **{k: float(final["metrics", k][i]) for k in METRIC_KEYS}}
             rows.append(row)
+            if trace is not None:
+                trace({**row, "_slot": i}, traj, env)
             if on_episode is not None:
                 on_episode({**row, "_slot": i}, env)
     bar.close()
@@ -236,49 +198,3 @@ def aggregate_rows(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     out = {k: sum(r[k] for r in rows) / len(rows) for k in METRIC_KEYS}
     out["num_episodes"] = len(rows)
     return out
-
-
-def env_state(env: TopoNavEnv) -> dict[str, Any]:
-    """The env's random and scheduling state between iterations (every slot is reset at an iteration start)."""
-    s = env.scheduler
-    return {"gen": env._gen.get_state(), "sched_gen": s._gen.get_state(), "order": s._order.clone(),
-            "pos": s._pos, "counter": s._counter, "slot_resets": s._slot_resets.clone(),
-            "group_draws": dict(s._group_draws)}
-
-
-def load_env_state(env: TopoNavEnv, state: dict[str, Any]) -> None:
-    s = env.scheduler
-    env._gen.set_state(state["gen"])
-    s._gen.set_state(state["sched_gen"])
-    s._order, s._pos, s._counter = state["order"].clone(), state["pos"], state["counter"]
-    s._slot_resets, s._group_draws = state["slot_resets"].clone(), dict(state["group_draws"])
-
-
-def restore_training_state(ckpt: dict[str, Any] | None, optimizer, scheduler, env: TopoNavEnv) -> tuple[int, float]:
-    """Restore optimiser, schedule, env stream and RNG from ``ckpt``; returns (next iteration, best score)."""
-    from etp_rl.runtime import set_rng_state  # noqa: PLC0415
-
-    if ckpt is None:
-        return 0, float("-inf")
-    optimizer.load_state_dict(ckpt["optimizer"])
-    scheduler.load_state_dict(ckpt["scheduler"])
-    load_env_state(env, ckpt["env_state"])
-    set_rng_state(ckpt["rng"])
-    return ckpt["iteration"], ckpt["best_score"]
-
-
-def resume_or_init(ctx: RunContext, cfg: DictConfig, planner: ETPPlanner) -> dict[str, Any] | None:
-    """On ``resume=true`` return this run's latest checkpoint; otherwise load ``init_from`` weights (if any)."""
-    from etp_rl.runtime import latest_checkpoint  # noqa: PLC0415
-
-    if ctx.resume:
-        path = latest_checkpoint(ctx.run_dir / "checkpoints")
-        if path is not None and path.name != "best.pt":
-            ckpt = load_checkpoint(path)
-            planner.load_state_dict(ckpt["model"])
-            log.info("resuming %s from %s (iteration %d)", cfg.stage.name, path, ckpt["iteration"])
-            return ckpt
-        log.warning("resume=true but %s holds no checkpoint: starting from scratch", ctx.run_dir)
-    if cfg.get("init_from"):
-        load_planner_weights(planner, cfg.init_from)
-    return None
