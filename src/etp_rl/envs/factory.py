@@ -19,7 +19,7 @@ from etp_rl.data.episode import GTTrajectory, VLNEpisode
 from etp_rl.data.vlnce_files import EpisodeFile
 from etp_rl.envs.config import EnvConfig
 from etp_rl.envs.contract import ObsDims
-from etp_rl.envs.episodes import EpisodeSet, Tokenizer
+from etp_rl.envs.episode_tensors import EpisodeSet, Tokenizer
 from etp_rl.envs.selection import EpisodeFilter, select_episodes
 from etp_rl.envs.topo_nav import TopoNavEnv
 from etp_rl.envs.world import WorldParts, WorldSpec
@@ -66,7 +66,7 @@ def _house_load(cfg: EnvConfig, split: str) -> EpisodeFile:
     root = load_world(cfg.world).root / cfg.dataset
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no {cfg.dataset!r} episodes for house world {cfg.world!r}; generate them "
-                                "with the house world's episode generator (sim/house/generate.py)")
+                                "with the house world's episode generator (sim/house/world_generator.py)")
     return load_split(root, split, role="guide" if cfg.dataset == "rxr" else None)
 
 
@@ -191,5 +191,5 @@ def make_env(
         back_algo=c.back_algo, tryout=c.tryout, waypoint_aug=c.waypoint_aug, stop_rule=c.stop_rule,
         expert=Expert(c.expert.mode, c.expert.stop_radius_m, c.expert.expert_cost), reward=r.name,
         reward_kwargs=rkw, success_distance=c.success_distance, max_path_len=c.max_path_len,
-        controller_factory=parts.controller_factory,
+        controller_factory=parts.controller_factory, map_backend=c.map_backend,
     )

@@ -32,7 +32,7 @@ from etp_rl.data.r2r_graph import (
 )
 from etp_rl.envs.config import EnvConfig
 from etp_rl.envs.contract import ObsDims
-from etp_rl.envs.episodes import EpisodeSet, default_tokenizer
+from etp_rl.envs.episode_tensors import EpisodeSet, default_tokenizer
 from etp_rl.envs.topo_nav import TopoNavEnv
 from etp_rl.envs.world import WorldParts
 from etp_rl.nav.graph_controller import GraphController

@@ -5,7 +5,7 @@ A world registers one :class:`WorldSpec` in ``envs.factory.WORLDS``:
 * ``load(cfg, split)`` reads the split once and returns an object with ``.episodes``: every episode record
   (:class:`~etp_rl.data.episode.VLNEpisode`, split order), which :func:`~etp_rl.envs.selection.select_episodes`
   picks from. The house world returns the :class:`~etp_rl.data.vlnce_files.EpisodeFile` (records + GT); the
-  MP3D-graph world the whole split already tensorised (an :class:`~etp_rl.envs.episodes.EpisodeSet`).
+  MP3D-graph world the whole split already tensorised (an :class:`~etp_rl.envs.episode_tensors.EpisodeSet`).
 * ``build(cfg, split, index, tokenizer)`` returns the :class:`WorldParts` that plays ``split.episodes[index]``.
 
 Every world goes through the same selection and the same ``TopoNavEnv`` construction; only these two differ.
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from etp_rl.envs.config import EnvConfig
-from etp_rl.envs.episodes import EpisodeSet, Tokenizer
+from etp_rl.envs.episode_tensors import EpisodeSet, Tokenizer
 from etp_rl.nav.controller import LowLevelController, PathRecorder
 from etp_rl.sim.base import Simulator
 

@@ -6,6 +6,7 @@ from .checkpoint import (
     CheckpointError, iteration_checkpoints, latest_checkpoint, load_checkpoint, prune_checkpoints, rng_state,
     save_checkpoint, set_rng_state,
 )
+from .cpu_memory import keep_freed_cpu_memory
 from .metrics_log import MetricsLogger, read_jsonl
 from .optim import lr_multiplier, make_optimizer, make_scheduler
 from .plots import plot_curves
@@ -14,6 +15,7 @@ from .seeding import seed_everything
 
 __all__ = [
     "CheckpointError",
+    "keep_freed_cpu_memory",
     "MetricsLogger",
     "RunFolderLocked",
     "iteration_checkpoints",
