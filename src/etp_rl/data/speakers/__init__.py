@@ -1,13 +1,15 @@
-"""Instruction speakers for generated episodes (DESIGN §7): concise R2R-like, RxR-like, hallucinating."""
+"""Instruction speakers for generated episodes (DESIGN §7): concise R2R-like, R2R clauses, RxR-like, hallucinating."""
 
 from __future__ import annotations
 
+from .clause_speaker import ClauseSpeaker
 from .concise import ConciseSpeaker
 from .description import LandmarkMention, PathDescription, PathSegment, turn_class
 from .hallucinating import HallucinatingSpeaker, HallucinationConfig, Hallucinations
 from .rxr_like import RxRLikeSpeaker
 
 __all__ = [
+    "ClauseSpeaker",
     "ConciseSpeaker",
     "HallucinatingSpeaker",
     "HallucinationConfig",

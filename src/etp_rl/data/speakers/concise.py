@@ -28,6 +28,8 @@ OBJECT_WORDS: dict[str, tuple[str, ...]] = {
     "stove": ("stove",), "toilet": ("toilet",), "bathtub": ("bathtub", "tub"), "shower": ("shower",),
     "wardrobe": ("wardrobe", "closet"), "nightstand": ("nightstand",), "cabinet": ("cabinet",),
     "washing machine": ("washing machine", "washer"), "dryer": ("dryer",), "shelf": ("shelves", "shelf"),
+    "kitchen island": ("kitchen island", "island"), "stool": ("stool",), "lamp": ("lamp",), "bench": ("bench",),
+    "dresser": ("dresser",), "column": ("column", "pillar"), "ottoman": ("ottoman",),
 }
 ROOM_WORDS: dict[str, tuple[str, ...]] = {
     "hallway": ("hallway", "hallway", "hall"), "living room": ("living room",), "dining room": ("dining room",),

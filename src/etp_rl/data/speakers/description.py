@@ -37,7 +37,7 @@ class PathSegment:
 
     ``turn``: ``turn_class`` of the heading change on entering this room (segment 0: the start turn);
     ``through_door``: the room is entered through a door (not an open-plan opening); ``landmarks``: visible
-    objects along the segment, most salient first.
+    objects along the segment, most salient first; ``through_opening``: entered through an open-plan opening.
     """
 
     room: str
@@ -46,6 +46,7 @@ class PathSegment:
     length_m: float
     through_door: bool
     landmarks: tuple[LandmarkMention, ...] = ()
+    through_opening: bool = False
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ __all__ = [
     "CATEGORIES",
     "COLOURS",
     "FURNITURE",
+    "FURNITURE_R2R",
+    "FURNITURE_SETS",
     "ROOM_STYLES",
     "ROOM_TYPES",
     "WALL_HEIGHT_M",
@@ -103,6 +105,7 @@ class FurnitureSpec:
     y0: float = 0.0
     obstacle: bool = True
     top_colour: str | None = None  # e.g. a bed's linen; None = same as the sides
+    around: str = "dining table"  # placement "chairs": the category the set stands around
 
 
 _WOOD = ("brown", "black", "white", "beige")
@@ -194,6 +197,48 @@ FURNITURE: dict[str, tuple[FurnitureSpec, ...]] = {
         FurnitureSpec("shelf", (0.8, 0.4, 1.8), (1.4, 0.45, 2.1), "wall", _WOOD, (1, 2)),
     ),
 }
+
+def _extend(base: dict[str, tuple[FurnitureSpec, ...]], extra: dict[str, tuple[FurnitureSpec, ...]]
+            ) -> dict[str, tuple[FurnitureSpec, ...]]:
+    """``base`` with ``extra``'s specs appended per room type (new specs come last, so each room draws
+    ``base``'s specs first)."""
+    return {room: specs + extra.get(room, ()) for room, specs in base.items()}
+
+
+# More of the R2R object words a one-storey house can hold (shared/data/README.md, "What R2R instructions talk
+# about", and the clause bank's slot words): lamps, stools round a kitchen island, benches, dressers, columns,
+# ottomans and more chairs. Opt-in per world manifest (``generator.catalog: r2r``); ``FURNITURE`` stays the
+# default so the worlds built with it regenerate unchanged.
+_LAMP = FurnitureSpec("lamp", (0.3, 0.3, 1.4), (0.4, 0.4, 1.7), "corner", ("white", "black", "beige"), (0, 1), 0.6)
+_CHAIR = FurnitureSpec("chair", (0.45, 0.45, 0.9), (0.5, 0.5, 1.0), "corner", _WOOD, (0, 1), 0.5)
+FURNITURE_R2R: dict[str, tuple[FurnitureSpec, ...]] = _extend(FURNITURE, {
+    "hallway": (
+        FurnitureSpec("bench", (0.9, 0.4, 0.45), (1.4, 0.45, 0.5), "wall", _WOOD + ("red", "blue"), (0, 1), 0.5),
+        FurnitureSpec("column", (0.3, 0.3, 2.5), (0.35, 0.35, 2.5), "corner", ("white", "grey"), (0, 1), 0.3),
+        _LAMP,
+    ),
+    "living room": (
+        _LAMP,
+        FurnitureSpec("ottoman", (0.5, 0.5, 0.4), (0.7, 0.7, 0.45), "centre", _SOFT, (0, 1), 0.4),
+        FurnitureSpec("column", (0.3, 0.3, 2.5), (0.35, 0.35, 2.5), "corner", ("white", "grey"), (0, 2), 0.3),
+        FurnitureSpec("bench", (1.0, 0.4, 0.45), (1.4, 0.45, 0.5), "wall", _WOOD, (0, 1), 0.3),
+    ),
+    "dining room": (_LAMP, FurnitureSpec("bench", (1.0, 0.4, 0.45), (1.4, 0.45, 0.5), "wall", _WOOD, (0, 1), 0.3)),
+    "kitchen": (
+        FurnitureSpec("kitchen island", (1.2, 0.7, 0.9), (1.8, 0.9, 0.92), "centre", ("white", "grey", "brown",
+                      "black"), (0, 1), 0.6, top_colour="grey"),
+        FurnitureSpec("stool", (0.35, 0.35, 0.75), (0.4, 0.4, 0.8), "chairs", ("black", "brown", "white"), (2, 3),
+                      around="kitchen island"),
+        _LAMP,
+    ),
+    "bedroom": (_LAMP, _CHAIR,
+                FurnitureSpec("dresser", (0.9, 0.45, 0.8), (1.4, 0.5, 1.0), "wall", _WOOD, (0, 1), 0.6)),
+    "office": (_LAMP, _CHAIR),
+    "bathroom": (FurnitureSpec("cabinet", (0.5, 0.35, 0.8), (0.8, 0.4, 0.9), "wall", ("white", "brown"), (0, 1), 0.4),),
+    "closet": (_LAMP,),
+})
+FURNITURE_SETS: dict[str, dict[str, tuple[FurnitureSpec, ...]]] = {"default": FURNITURE, "r2r": FURNITURE_R2R}
+"""Furniture catalogs by the name a world manifest gives (``generator.catalog``; default ``"default"``)."""
 
 CATEGORIES: tuple[str, ...] = tuple(
     sorted({spec.category for specs in FURNITURE.values() for spec in specs} | {"door"})

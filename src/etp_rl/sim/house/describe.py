@@ -32,6 +32,8 @@ LANDMARK_WEIGHT = {
     "painting": 330, "mirror": 320, "window": 222, "plant": 190, "piano": 174, "tv": 150, "bookshelf": 150,
     "fridge": 200, "stove": 120, "toilet": 250, "bathtub": 200, "shower": 150, "wardrobe": 120, "nightstand": 80,
     "cabinet": 100, "washing machine": 120, "dryer": 80, "shelf": 100,
+    # the r2r catalog's additions (sim/house/catalog.py FURNITURE_R2R)
+    "kitchen island": 68, "stool": 30, "lamp": 57, "bench": 71, "dresser": 51, "column": 60, "ottoman": 20,
 }
 _NO_COLOUR = {"window", "mirror"}
 _ONE_ROW: dict[int, tuple] = {}
@@ -134,12 +136,13 @@ def describe_path(house: House, tensors: SceneTensors, path_xz: np.ndarray, star
             after = np.unwrap(hd[min(i0, len(hd) - 1): min(len(hd), i0 + lookahead)])
             turn_rad = _wrap(float(np.mean(after)) - float(np.mean(before)))
         prev = merged[k - 1][0] if k else None
-        door = False
+        door = opening = False
         if prev is not None:
             p0 = dense[i0]
             for dd in house.doors:
                 if set(dd.rooms) == {prev, room} and np.hypot(*(np.asarray(dd.centre) - p0)) < dd.width / 2 + 0.8:
                     door = door or not dd.is_opening
+                    opening = opening or dd.is_opening
         best: dict[int, tuple[float, LandmarkMention]] = {}
         for si, sidx in enumerate(sample):
             if not (i0 <= sidx <= i1):
@@ -154,7 +157,7 @@ def describe_path(house: House, tensors: SceneTensors, path_xz: np.ndarray, star
                     best[oi] = (score, m)
         lms = tuple(m for _, m in sorted(best.values(), key=lambda t: -t[0]))
         segments.append(PathSegment(house.rooms[room].type, turn_class(turn_rad), turn_rad,
-                                    float((i1 - i0) * _STEP), door, lms))
+                                    float((i1 - i0) * _STEP), door, lms, opening))
     # stop landmark: a visible object close to the goal
     goal = dense[-1]
     gvis = _visible(tensors, goal[None], np.array([hd[-1]]))[0]

@@ -1,4 +1,5 @@
-"""Room-dependent furniture placement: categories, sizes and colours from ``catalog.FURNITURE``.
+"""Room-dependent furniture placement: categories, sizes and colours from a
+``catalog.FURNITURE_SETS`` catalog.
 
 Objects go against walls, into corners, on the floor (rugs), on walls (paintings, mirrors, windows on
 exterior walls only) or free-standing, by rejection sampling: no overlaps, and a clear zone in front of each
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from etp_rl.sim.house.catalog import COLOURS, FURNITURE, FurnitureSpec
+from etp_rl.sim.house.catalog import COLOURS, FURNITURE_SETS, FurnitureSpec
 from etp_rl.sim.house.layout import WALL_HALF_THICKNESS_M, Door, HouseObject, Room
 
 __all__ = ["MIRROR_RGB", "WINDOW_RGB", "furnish_room"]
@@ -98,7 +99,7 @@ def _candidate(rng: np.random.Generator, spec: FurnitureSpec, room: Room, size: 
         cz = rng.uniform(z0 + 0.4 * rd, z1 - 0.4 * rd)
         return [(cx - w / 2, 0.0, cz - d / 2, cx + w / 2, h, cz + d / 2)]
     if spec.placement == "chairs":
-        tables = [o for o in placed if o.category == "dining table" and o.room == room.index]
+        tables = [o for o in placed if o.category == spec.around and o.room == room.index]
         if not tables:
             return []
         t = tables[-1].box
@@ -151,17 +152,20 @@ def _rgb(rng: np.random.Generator, name: str, category: str) -> tuple[int, int, 
 
 
 def furnish_room(rng: np.random.Generator, room: Room, doors: list[Door], size: tuple[float, float],
-                 placed: list[HouseObject]) -> None:
-    """Append this room's objects to ``placed`` (object indices continue ``len(placed)``)."""
+                 placed: list[HouseObject], catalog: str = "default") -> None:
+    """Append this room's objects to ``placed`` (object indices continue ``len(placed)``); ``catalog``: a
+    ``catalog.FURNITURE_SETS`` name."""
+    if catalog not in FURNITURE_SETS:
+        raise ValueError(f"unknown furniture catalog {catalog!r}; catalogs: {sorted(FURNITURE_SETS)}")
     zones = _door_zones(room, doors)
-    for spec in FURNITURE[room.type]:
+    for spec in FURNITURE_SETS[catalog][room.type]:
         n = int(rng.integers(spec.count[0], spec.count[1] + 1)) if rng.random() < spec.prob else 0
         if spec.placement == "chairs":
             n = 1 if n else 0  # the chair set is one candidate
         for _ in range(n):
             for _try in range(_MAX_TRIES):
                 boxes = _candidate(rng, spec, room, size, placed)
-                if boxes and all(_fits(b, spec, room, placed, zones, skip_cat="dining table"
+                if boxes and all(_fits(b, spec, room, placed, zones, skip_cat=spec.around
                                        if spec.placement == "chairs" else None) for b in boxes):
                     colour = str(spec.colours[rng.integers(len(spec.colours))])
                     rgb = _rgb(rng, colour, spec.category)

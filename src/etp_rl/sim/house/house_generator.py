@@ -70,8 +70,10 @@ def _doors(rng: np.random.Generator, rects: list, rooms: list[Room], pieces: lis
     return doors
 
 
-def build_house(house_id: str, seed: int, n_rooms: int, room_len_m: tuple[float, float] = (2.7, 3.5)) -> House:
-    """Build a house with exactly ``n_rooms`` rooms (4..13) from ``seed``; ``room_len_m``: see ``layout._plan``."""
+def build_house(house_id: str, seed: int, n_rooms: int, room_len_m: tuple[float, float] = (2.7, 3.5),
+                catalog: str = "default") -> House:
+    """Build a house with exactly ``n_rooms`` rooms (4..13) from ``seed``; ``room_len_m``: see ``layout._plan``;
+    ``catalog``: the furniture catalog (``catalog.FURNITURE_SETS``)."""
     rng = np.random.default_rng(seed)
     rects, W, D, _ = _plan(rng, n_rooms, room_len_m)
     types = _assign_types(rng, rects)
@@ -81,7 +83,7 @@ def build_house(house_id: str, seed: int, n_rooms: int, room_len_m: tuple[float,
     walls, lintels = _wall_boxes(pieces, doors)
     objects: list[HouseObject] = []
     for room in rooms:
-        furnish_room(rng, room, doors, (W, D), objects)
+        furnish_room(rng, room, doors, (W, D), objects, catalog)
     house = _assemble(house_id, seed, (W, D), rooms, doors, objects, walls, lintels)
     # reachability for the larger agent: drop free-standing objects until every room is one component
     for _ in range(len(objects)):
@@ -101,7 +103,7 @@ def build_house(house_id: str, seed: int, n_rooms: int, room_len_m: tuple[float,
 
 
 def generate_house(house_id: str, seed: int, min_rooms: int = 4, max_rooms: int = 10,
-                   room_len_m: tuple[float, float] = (2.7, 3.5)) -> House:
+                   room_len_m: tuple[float, float] = (2.7, 3.5), catalog: str = "default") -> House:
     """A house with a seeded number of rooms in ``[min_rooms, max_rooms]`` (4..13)."""
     if not 4 <= min_rooms <= max_rooms <= 13:
         raise ValueError(f"rooms per house must satisfy 4 <= min_rooms <= max_rooms <= 13, got {min_rooms}, {max_rooms}")
@@ -109,7 +111,7 @@ def generate_house(house_id: str, seed: int, min_rooms: int = 4, max_rooms: int 
     if not 2.3 <= lo <= hi:
         raise ValueError(f"room_len_m must satisfy 2.3 <= lo <= hi, got {room_len_m}")
     n = int(np.random.default_rng([seed, 7]).integers(min_rooms, max_rooms + 1))
-    return build_house(house_id, seed, n, (lo, hi))
+    return build_house(house_id, seed, n, (lo, hi), catalog)
 
 
 def _assemble(house_id, seed, size, rooms, doors, objects, walls, lintels) -> House:

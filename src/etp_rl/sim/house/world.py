@@ -67,7 +67,8 @@ class World:
             seed = int(g["seed"]) * 1_000_003 + i
             self._houses[house] = generate_house(f"{self.name}/{house}", seed, int(g.get("min_rooms", 4)),
                                                  int(g.get("max_rooms", 10)),
-                                                 tuple(g.get("room_len_m", (2.7, 3.5))))
+                                                 tuple(g.get("room_len_m", (2.7, 3.5))),
+                                                 str(g.get("catalog", "default")))
         return self._houses[house]
 
 

@@ -3,7 +3,7 @@
     python -m etp_rl.sim.house.world_generator --world house_default
 
 Writes, under ``envs/<world>/``: ``r2r/{split}/{split}.json.gz`` + ``{split}_gt.json.gz`` (R2R-CE format,
-concise speaker, R2R-CE agent: radius 0.10 m, 15 deg turns), ``rxr/{split}/{split}_guide.json.gz`` +
+concise speaker or the one ``episodes.r2r.speaker`` names, R2R-CE agent: radius 0.10 m, 15 deg turns), ``rxr/{split}/{split}_guide.json.gz`` +
 ``{split}_guide_gt.json.gz`` (RxR-CE format, RxR-like speaker, RxR-CE agent: radius 0.18 m, 30 deg turns),
 ``stats.json`` (the statistics of README "The house world") and ``preview/*.png``.
 """
@@ -23,7 +23,8 @@ import numpy as np
 import torch
 
 from etp_rl.data.episode import Instruction, VLNEpisode
-from etp_rl.data.speakers import ConciseSpeaker, RxRLikeSpeaker
+from etp_rl.data.speakers import ClauseSpeaker, ConciseSpeaker, RxRLikeSpeaker
+from etp_rl.data.speakers.faithfulness import check_instruction
 from etp_rl.data.vlnce_files import save_episodes, save_gt
 from etp_rl.sim.base import SimSettings
 from etp_rl.sim.house.episode_sampler import draw_r2r, draw_rxr, follow_paths, make_episodes
@@ -67,6 +68,16 @@ def episode_stats(eps: list[VLNEpisode]) -> dict:
             "rooms_per_path_mean": round(float(rooms.mean()), 2)}
 
 
+SPEAKERS = {"concise": ConciseSpeaker, "rxr_like": RxRLikeSpeaker, "r2r_clauses": ClauseSpeaker}
+
+
+def _speaker(name: str, seed: int):
+    """The speaker a manifest names (``episodes.<style>.speaker``; default concise for r2r, rxr_like for rxr)."""
+    if name not in SPEAKERS:
+        raise ValueError(f"unknown speaker {name!r} in the world manifest's episodes; speakers: {sorted(SPEAKERS)}")
+    return SPEAKERS[name](seed)
+
+
 def _quota(n: int, houses: int) -> list[int]:
     return [n // houses + (1 if i < n % houses else 0) for i in range(houses)]
 
@@ -82,9 +93,10 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
         if style not in spec:
             continue
         sim = HouseSim(world_name, batch_size=1, settings=settings)
-        speaker = ConciseSpeaker(seed) if style == "r2r" else RxRLikeSpeaker(seed)
+        speaker = _speaker(spec[style].get("speaker", "concise" if style == "r2r" else "rxr_like"), seed)
         lo, hi = float(spec[style]["min_geodesic_m"]), float(spec[style]["max_geodesic_m"])
         per_split: dict[str, tuple[list, dict]] = {}
+        violations: dict[str, int] = {}
         next_id = 1
         for split_idx, split in enumerate(SPLITS):
             n = max(1, int(round(int(spec[style][split]) * scale)))
@@ -99,7 +111,10 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
                 draw = draw_r2r if style == "r2r" else draw_rxr
                 drafts = [d for d in (draw(sim, sid, rng, lo, hi, **kw) for _ in range(q)) if d is not None]
                 gts = follow_paths(sim, sid, drafts)
-                eps, gt, _ = make_episodes(sim, drafts, gts, speaker, rng, next_id, rxr_ids=style == "rxr")
+                eps, gt, descs = make_episodes(sim, drafts, gts, speaker, rng, next_id, rxr_ids=style == "rxr")
+                if isinstance(speaker, ClauseSpeaker):
+                    violations[split] = violations.get(split, 0) + sum(
+                        len(check_instruction(e.instruction.instruction_text, d)) for e, d in zip(eps, descs))
                 next_id += len(eps)
                 eps_all += eps
                 gt_all.update(gt)
@@ -117,6 +132,8 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
             save_episodes(out / style / split / f"{stem}.json.gz", eps, vocab)
             save_gt(out / style / split / f"{stem}_gt.json.gz", gt)
             stats[f"{style}/{split}"] = episode_stats(eps)
+            if split in violations:  # the clause speaker's instructions, checked word by word (faithfulness)
+                stats[f"{style}/{split}"]["faithfulness_violations"] = violations[split]
             if previews and split == "val_unseen":
                 _previews(sim, out / "preview", style, eps[:2], gt)
     (out / "stats.json").write_text(json.dumps(stats, indent=1) + "\n")

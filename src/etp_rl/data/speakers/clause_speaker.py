@@ -1,0 +1,251 @@
+"""An R2R-worded speaker: instructions composed from clauses mined from R2R train (``clause_bank``).
+
+"Turn around. Exit the bedroom and make a left into the hallway. Walk straight past the brown bench on your
+left, then wait by the white fridge in the kitchen."
+
+For each step of the path (the start turn, leaving the start room, each room entered, a landmark passed, the
+stop) it draws a mined clause of that type whose slots it can fill with facts of this path: the room of the
+step, the turn into it, the kind of crossing (door or opening), a landmark visible on that stretch with its
+colour and side, the goal room and the stop landmark. Clauses whose slots it cannot fill truthfully are never
+drawn; literal words that constrain a fact ("straight", "slight", "sharp", "around") must agree with it too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clause_bank import dir_role, load_bank
+from .description import LandmarkMention, PathDescription, PathSegment
+from .r2r_words import DOOR_WORDS, OBJECT_PHRASES, PLURAL_OBJECTS, ROOM_PHRASES
+
+__all__ = ["ClauseSpeaker", "object_words", "room_words"]
+
+_SPELLED = {"dinning room", "bed room", "bath room", "hall way", "door way", "fire place", "night stand",
+            "arm chair", "entry way", "door frame", "doorframe", "walk in closet", "doors", "dining",
+            "living", "laundry"}  # annotators' spellings: recognised, not said
+
+
+def room_words(room: str) -> tuple[str, ...]:
+    """Words that name the house room type ``room``."""
+    return tuple(p for p, r in ROOM_PHRASES.items() if r == room and p not in _SPELLED) or (room,)
+
+
+def object_words(category: str, plural: bool = False, one_word: bool = False) -> tuple[str, ...]:
+    """Words that name the catalog ``category`` ("table" for any table, "coffee table" for coffee tables only);
+    ``one_word``: single words only (after a room word: "the kitchen counter", not "the kitchen kitchen
+    counter")."""
+    out = tuple(p for p, cats in OBJECT_PHRASES.items() if category in cats and p not in _SPELLED
+                and (p in PLURAL_OBJECTS) == plural and (not one_word or " " not in p))
+    return out or ((category + "s",) if plural else (category,))
+
+
+@dataclass
+class _Facts:
+    """What one clause may say: the room, the turn into it, the crossing, a landmark (and how many alike)."""
+
+    room: str | None = None
+    turn: str | None = None
+    crossing: str | None = None  # "door" | "opening" | None
+    landmark: LandmarkMention | None = None
+    alike: int = 1
+    used: set = field(default_factory=set)
+
+
+def _turn_ok(text: str, turn: str | None, has_dir: bool) -> bool:
+    """The literal turn words of ``text`` agree with the turn class ``turn``."""
+    t = turn or "straight"
+    w = set(text.split())
+    if "around" in w and ("turn" in w or "turning" in w) and not has_dir:
+        return t == "around"
+    if has_dir:
+        if t in ("straight", "around"):
+            return False
+        if w & {"slight", "slightly", "veer", "bear"}:
+            return t.startswith("slight")
+        if w & {"sharp", "hard"}:
+            return not t.startswith("slight")
+        return True
+    if w & {"straight"}:
+        return t == "straight"
+    return True
+
+
+class ClauseSpeaker:
+    """R2R-worded instructions from a :class:`PathDescription`, made of mined clause templates.
+
+    Args:
+        seed: seeds the wording when no ``rng`` is passed to :meth:`speak`.
+        bank: a clause bank (``clause_bank.load_bank()``; default: the committed one).
+        weight_power: a template is drawn with weight ``count ** weight_power`` (0: all alike, 1: as in R2R).
+
+    Examples:
+        >>> from etp_rl.data.speakers import LandmarkMention, PathDescription, PathSegment
+        >>> sofa = LandmarkMention("couch", "green", "front", 1.0, "living room")
+        >>> d = PathDescription((PathSegment("bedroom", "around", 3.1, 2.0, True),
+        ...                      PathSegment("hallway", "left", 1.6, 4.0, True),
+        ...                      PathSegment("living room", "straight", 0.0, 3.0, False)), "around", sofa,
+        ...                     "living room", 9.0)
+        >>> text = ClauseSpeaker(seed=0).speak(d)
+        >>> "right" in text.lower().split()
+        False
+    """
+
+    task_id = 1  # R2R-style
+
+    def __init__(self, seed: int = 0, bank: dict | None = None, weight_power: float = 0.3) -> None:
+        self.seed = int(seed)
+        bank = bank if bank is not None else load_bank()
+        self.by_type: dict[str, list[tuple[str, float]]] = {}
+        for t in bank["templates"]:
+            self.by_type.setdefault(t["type"], []).append((t["text"], float(t["count"]) ** weight_power))
+
+    # -- one clause -----------------------------------------------------------------------------------------
+    def _fillable(self, text: str, f: _Facts, kind: str) -> bool:
+        toks = text.split()
+        has = set(toks)
+        if "{ROOM}" in has and f.room is None:
+            return False
+        if "{DOOR}" in has:
+            if f.crossing is None:
+                return False
+            words = [w for w in toks if w.startswith("{DOOR")]
+            if not words:
+                return False
+        if ("{OBJ}" in has or "{OBJS}" in has) and f.landmark is None:
+            return False
+        if "{OBJS}" in has and f.alike < 2:
+            return False
+        if "{COLOUR}" in has and (f.landmark is None or f.landmark.colour is None):
+            return False
+        role = dir_role(toks)
+        if role == "side" and (f.landmark is None or f.landmark.relation not in ("left", "right")):
+            return False
+        if kind in ("pass", "stop"):
+            return "straight" not in has or f.turn in (None, "straight")
+        return _turn_ok(text, f.turn, role == "turn")
+
+    def _fill(self, text: str, f: _Facts, pick) -> str:
+        out = []
+        toks = text.split()
+        for j, w in enumerate(toks):
+            if w == "{ROOM}":
+                out.append(pick(room_words(f.room)))
+            elif w == "{DOOR}":
+                out.append(pick(("door",) if f.crossing == "door" else
+                                tuple(p for p, k in DOOR_WORDS.items() if k == "opening" and p not in _SPELLED
+                                      and p != "doorways")))
+            elif w in ("{OBJ}", "{OBJS}"):
+                out.append(pick(object_words(f.landmark.category, w == "{OBJS}", j > 0 and toks[j - 1] == "{ROOM}")))
+            elif w == "{COLOUR}":
+                out.append(f.landmark.colour)
+            elif w == "{DIR}":
+                out.append(f.landmark.relation if dir_role(text.split()) == "side" else f.turn.split("_")[-1])
+            else:
+                out.append(w)
+        for i in range(len(out) - 1):  # a / an before the filled word
+            if out[i] in ("a", "an"):
+                out[i] = "an" if out[i + 1][0] in "aeiou" else "a"
+        return " ".join(out)
+
+    def _clause(self, kind: str, f: _Facts, rng: np.random.Generator, pick) -> str | None:
+        cands = [(t, w) for t, w in self.by_type.get(kind, ()) if self._fillable(t, f, kind)]
+        if not cands:
+            return None
+        p = np.array([w for _, w in cands])
+        text = cands[int(rng.choice(len(cands), p=p / p.sum()))][0]
+        return self._fill(text, f, pick)
+
+    # -- a whole instruction --------------------------------------------------------------------------------
+    def _plan(self, desc: PathDescription, rng: np.random.Generator) -> list[tuple[str, _Facts]]:
+        segs: list[PathSegment] = list(desc.segments)
+        stop = desc.stop_landmark
+        steps: list[tuple[str, _Facts]] = []
+
+        def landmark(seg: PathSegment, used: set) -> tuple[LandmarkMention | None, int]:
+            for lm in seg.landmarks:
+                key = (lm.category, lm.colour)
+                if key in used or (stop is not None and key == (stop.category, stop.colour)):
+                    continue
+                used.add(key)
+                return lm, sum(1 for m in seg.landmarks if m.category == lm.category)
+            return None, 1
+
+        used: set = set()
+        if desc.start_turn != "straight":
+            steps.append(("start", _Facts(turn=desc.start_turn)))
+        elif rng.random() < 0.5:
+            steps.append(("walk", _Facts()))
+        if len(segs) > 1:
+            nxt = segs[1]
+            steps.append(("exit", _Facts(room=segs[0].room, turn=nxt.turn, crossing=_crossing(nxt))))
+        if rng.random() < 0.6:
+            lm, n = landmark(segs[0], used)
+            if lm is not None:
+                steps.append(("pass", _Facts(landmark=lm, alike=n, room=lm.room, turn=segs[0].turn)))
+        middle = list(range(1, len(segs)))
+        if len(middle) > 2:
+            keep = [int(rng.integers(len(middle) - 1)), len(middle) - 1]
+            middle = [middle[i] for i in keep]
+        for k in middle:
+            seg = segs[k]
+            f = _Facts(room=seg.room, turn=seg.turn, crossing=_crossing(seg))
+            r = rng.random()
+            if seg.turn != "straight" and r < 0.3:
+                steps.append(("turn", f))
+            elif f.crossing is not None and r < 0.45:
+                steps.append(("door", f))
+                steps.append(("enter", _Facts(room=seg.room)))
+                continue
+            steps.append(("along" if seg.room == "hallway" and rng.random() < 0.5 else "enter", f))
+            if rng.random() < 0.35:
+                lm, n = landmark(seg, used)
+                if lm is not None:
+                    steps.append(("pass", _Facts(landmark=lm, alike=n, room=lm.room)))
+        steps.append(("stop", _Facts(room=desc.goal_room, landmark=stop)))
+        return steps
+
+    def speak(self, desc: PathDescription, rng: np.random.Generator | None = None) -> str:
+        """One instruction for ``desc`` (about 20-35 words)."""
+        if not desc.segments:
+            raise ValueError("ClauseSpeaker: the path description has no segments")
+        rng = rng if rng is not None else np.random.default_rng(self.seed)
+        best = None
+        for _ in range(10):
+            text = self._once(desc, rng)
+            n = len(text.split())
+            if 20 <= n <= 35:
+                return text
+            if best is None or abs(n - 27) < abs(len(best.split()) - 27):
+                best = text
+        return best
+
+    def _once(self, desc: PathDescription, rng: np.random.Generator) -> str:
+        pick = lambda xs: xs[int(rng.integers(len(xs)))]
+        clauses = []
+        for kind, f in self._plan(desc, rng):
+            c = self._clause(kind, f, rng, pick)
+            if c is None and kind in ("along", "turn"):
+                c = self._clause("enter", f, rng, pick)
+            if c is not None:
+                clauses.append(c)
+        return _render(clauses, rng)
+
+
+def _crossing(seg: PathSegment) -> str | None:
+    return "door" if seg.through_door else ("opening" if seg.through_opening else None)
+
+
+def _render(clauses: list[str], rng: np.random.Generator) -> str:
+    """Sentences of one to three clauses joined by ", ", " and ", " then "."""
+    out, cur = [], []
+    for i, c in enumerate(clauses):
+        cur.append(c)
+        if i == len(clauses) - 1 or (len(cur) >= 1 and rng.random() < 0.45) or len(cur) == 3:
+            s = cur[0]
+            for c2 in cur[1:]:
+                s += [", ", " and ", " then ", ", then "][int(rng.integers(4))] + c2
+            out.append(s[0].upper() + s[1:] + ".")
+            cur = []
+    return " ".join(out)
