@@ -22,6 +22,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from ...paths import data_root
 from .r2r_words import (
     COLOUR_WORDS,
     DOOR_WORDS,
@@ -288,7 +289,7 @@ def load_bank(path: str | Path = BANK_PATH) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--r2r", default="../shared/data/r2r/R2R_train.json", help="R2R_train.json (train only)")
+    ap.add_argument("--r2r", default=str(data_root() / "r2r" / "R2R_train.json"), help="R2R_train.json (train only)")
     ap.add_argument("--out", default=str(BANK_PATH))
     args = ap.parse_args(argv)
     try:

@@ -41,6 +41,21 @@ def object_words(category: str, plural: bool = False, one_word: bool = False) ->
     return out or ((category + "s",) if plural else (category,))
 
 
+@dataclass(frozen=True)
+class _Template:
+    """A bank template with what the speaker checks of it precomputed."""
+
+    text: str
+    weight: float
+    slots: frozenset
+    role: str | None
+
+    @classmethod
+    def of(cls, text: str, weight: float) -> "_Template":
+        toks = text.split()
+        return cls(text, weight, frozenset(w for w in toks if w.startswith("{")), dir_role(toks))
+
+
 @dataclass
 class _Facts:
     """What one clause may say: the room, the turn into it, the crossing, a landmark (and how many alike)."""
@@ -56,8 +71,9 @@ class _Facts:
 def _turn_ok(text: str, turn: str | None, has_dir: bool) -> bool:
     """The literal turn words of ``text`` agree with the turn class ``turn``."""
     t = turn or "straight"
-    w = set(text.split())
-    if "around" in w and ("turn" in w or "turning" in w) and not has_dir:
+    toks = text.split()
+    w = set(toks)
+    if any(a in ("turn", "turning", "turns") and b == "around" for a, b in zip(toks, toks[1:])) and not has_dir:
         return t == "around"
     if has_dir:
         if t in ("straight", "around"):
@@ -97,34 +113,28 @@ class ClauseSpeaker:
     def __init__(self, seed: int = 0, bank: dict | None = None, weight_power: float = 0.3) -> None:
         self.seed = int(seed)
         bank = bank if bank is not None else load_bank()
-        self.by_type: dict[str, list[tuple[str, float]]] = {}
+        self.by_type: dict[str, list[_Template]] = {}
         for t in bank["templates"]:
-            self.by_type.setdefault(t["type"], []).append((t["text"], float(t["count"]) ** weight_power))
+            self.by_type.setdefault(t["type"], []).append(_Template.of(t["text"], float(t["count"]) ** weight_power))
+        self._cands: dict[tuple, tuple[list[_Template], np.ndarray]] = {}
 
     # -- one clause -----------------------------------------------------------------------------------------
-    def _fillable(self, text: str, f: _Facts, kind: str) -> bool:
-        toks = text.split()
-        has = set(toks)
+    @staticmethod
+    def _fillable(t: "_Template", f: _Facts) -> bool:
+        has = t.slots
         if "{ROOM}" in has and f.room is None:
             return False
-        if "{DOOR}" in has:
-            if f.crossing is None:
-                return False
-            words = [w for w in toks if w.startswith("{DOOR")]
-            if not words:
-                return False
+        if "{DOOR}" in has and f.crossing is None:
+            return False
         if ("{OBJ}" in has or "{OBJS}" in has) and f.landmark is None:
             return False
         if "{OBJS}" in has and f.alike < 2:
             return False
         if "{COLOUR}" in has and (f.landmark is None or f.landmark.colour is None):
             return False
-        role = dir_role(toks)
-        if role == "side" and (f.landmark is None or f.landmark.relation not in ("left", "right")):
+        if t.role == "side" and (f.landmark is None or f.landmark.relation not in ("left", "right")):
             return False
-        if kind in ("pass", "stop"):
-            return "straight" not in has or f.turn in (None, "straight")
-        return _turn_ok(text, f.turn, role == "turn")
+        return _turn_ok(t.text, f.turn, t.role == "turn")
 
     def _fill(self, text: str, f: _Facts, pick) -> str:
         out = []
@@ -150,12 +160,17 @@ class ClauseSpeaker:
         return " ".join(out)
 
     def _clause(self, kind: str, f: _Facts, rng: np.random.Generator, pick) -> str | None:
-        cands = [(t, w) for t, w in self.by_type.get(kind, ()) if self._fillable(t, f, kind)]
-        if not cands:
+        lm = f.landmark
+        key = (kind, f.room is not None, f.crossing, f.turn, lm is not None, lm is not None and lm.colour is not None,
+               lm.relation if lm is not None else None, f.alike >= 2)
+        if key not in self._cands:
+            ts = [t for t in self.by_type.get(kind, ()) if self._fillable(t, f)]
+            w = np.array([t.weight for t in ts])
+            self._cands[key] = (ts, w / w.sum() if len(ts) else w)
+        ts, p = self._cands[key]
+        if not ts:
             return None
-        p = np.array([w for _, w in cands])
-        text = cands[int(rng.choice(len(cands), p=p / p.sum()))][0]
-        return self._fill(text, f, pick)
+        return self._fill(ts[int(rng.choice(len(ts), p=p))].text, f, pick)
 
     # -- a whole instruction --------------------------------------------------------------------------------
     def _plan(self, desc: PathDescription, rng: np.random.Generator) -> list[tuple[str, _Facts]]:
@@ -172,6 +187,9 @@ class ClauseSpeaker:
                 return lm, sum(1 for m in seg.landmarks if m.category == lm.category)
             return None, 1
 
+        def on_path(lm: LandmarkMention) -> str | None:  # a landmark's room is named only if the path enters it
+            return lm.room if lm.room in desc.rooms else None
+
         used: set = set()
         if desc.start_turn != "straight":
             steps.append(("start", _Facts(turn=desc.start_turn)))
@@ -183,7 +201,7 @@ class ClauseSpeaker:
         if rng.random() < 0.6:
             lm, n = landmark(segs[0], used)
             if lm is not None:
-                steps.append(("pass", _Facts(landmark=lm, alike=n, room=lm.room, turn=segs[0].turn)))
+                steps.append(("pass", _Facts(landmark=lm, alike=n, room=on_path(lm), turn=segs[0].turn)))
         middle = list(range(1, len(segs)))
         if len(middle) > 2:
             keep = [int(rng.integers(len(middle) - 1)), len(middle) - 1]
@@ -202,7 +220,7 @@ class ClauseSpeaker:
             if rng.random() < 0.35:
                 lm, n = landmark(seg, used)
                 if lm is not None:
-                    steps.append(("pass", _Facts(landmark=lm, alike=n, room=lm.room)))
+                    steps.append(("pass", _Facts(landmark=lm, alike=n, room=on_path(lm))))
         steps.append(("stop", _Facts(room=desc.goal_room, landmark=stop)))
         return steps
 
