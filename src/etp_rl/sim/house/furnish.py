@@ -105,10 +105,12 @@ def _candidate(rng: np.random.Generator, spec: FurnitureSpec, room: Room, size: 
         t = tables[-1].box
         along_x = (t[3] - t[0]) >= (t[5] - t[2])
         n = int(rng.integers(spec.count[0], spec.count[1] + 1))
+        one_side = spec.around != "dining table"  # stools: all along one side of the kitchen island
+        side0 = int(rng.integers(2)) if one_side else 0
         out = []
         for k in range(n):
-            side = k % 2
-            slot = (k // 2 + 1) / (n // 2 + n % 2 + 1)
+            side = side0 if one_side else k % 2
+            slot = (k + 1) / (n + 1) if one_side else (k // 2 + 1) / (n // 2 + n % 2 + 1)
             if along_x:
                 cx = t[0] + slot * (t[3] - t[0])
                 cz = t[2] - 0.05 - d / 2 if side == 0 else t[5] + 0.05 + d / 2
