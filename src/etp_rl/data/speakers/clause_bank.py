@@ -52,7 +52,7 @@ SAFE_NOUNS = frozenset(
     "wall walls floor path hallways bedrooms bathrooms slight hard sharp few very destination u "
     "beginning length current bit quick extreme only".split())
 _TYPE_RULES: tuple[tuple[str, re.Pattern], ...] = (
-    ("stop", re.compile(r"\b(stop|wait|halt|stand|you are done|you're done|finish|destination|goal)\b")),
+    ("stop", re.compile(r"\b(stop|wait|halt|stand|pause|you are done|you're done|finish|destination|goal)\b")),
     ("exit", re.compile(r"\b(exit|exiting|leave|leaving|out of|out the|outside of|out through)\b")),
     ("enter", re.compile(r"\b(enter|entering|into|in to|inside)\b")),
     ("door", re.compile(r"\{DOOR\}")),
@@ -135,9 +135,9 @@ def template_of(clause: str, nominals: set[str] = frozenset(), frequency: dict[s
             if w in UNUSABLE and not (w in ("steps", "step") and i and toks[i - 1] in ("few", "couple", "some")):
                 reason = reason or UNUSABLE[w]
             elif w in nominals and w not in SAFE_NOUNS and not w.endswith("ly"):
-                reason = reason or "a thing or attribute the house has not"
+                reason = reason or "a thing the house has not (a word R2R uses as a noun)"
             elif i and toks[i - 1] in ("the", "a", "an", "your") and w not in SAFE_NOUNS and w not in _AFTER_THE:
-                reason = reason or "a thing or attribute the house has not"
+                reason = reason or "a thing the house has not (a word after the/a/your)"
             elif frequency is not None and frequency.get(w, 0) < _RARE:
                 reason = reason or "a rare word (a thing the word lists do not know, or a typo)"
         i += 1
@@ -205,7 +205,7 @@ def _slot_reason(kind: str, tokens: list[str]) -> str | None:
         return "a colour of a door, wall or room (the house records object colours only)"
     if n["COLOUR"]:
         k = tokens.index("{COLOUR}")
-        if "{OBJ}" not in tokens[k + 1:k + 3]:
+        if tokens[k + 1:k + 2] != ["{OBJ}"]:
             return "a colour that does not name the object after it"
     if kind in ("start", "walk") and (n["ROOM"] or n["OBJ"] or n["OBJS"] or n["DOOR"]):
         return "a walk or start clause naming a place"
@@ -220,6 +220,12 @@ def _slot_reason(kind: str, tokens: list[str]) -> str | None:
     if kind == "stop" and (set(tokens) & {"exit", "exiting", "exited", "leave", "leaving", "out", "outside"} or
                            (n["ROOM"] and set(tokens) & {"before", "past", "towards", "toward"})):
         return "stopping outside or short of a room (the goal is inside it)"
+    if set(tokens) & {"not", "don't", "dont", "without", "never", "avoid", "instead", "wrong"}:
+        return "a negation (what not to do is not a fact of the path)"
+    if kind == "exit" and n["ROOM"]:
+        k = tokens.index("{ROOM}")
+        if not set(tokens[max(0, k - 3):k]) & {"exit", "exiting", "leave", "leaving", "of", "out"}:
+            return "a room named after leaving (the room left must follow the exit word)"
     if kind in ("enter", "along") and set(tokens) & {"exit", "exiting", "leave", "leaving", "out"}:
         return "leaving and entering a room in one clause"
     if any(a in ("past", "pass", "passing", "passed") and "{ROOM}" in tokens[j + 1:j + 3]

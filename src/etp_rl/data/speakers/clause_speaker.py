@@ -73,6 +73,8 @@ def _turn_ok(text: str, turn: str | None, has_dir: bool) -> bool:
     t = turn or "straight"
     toks = text.split()
     w = set(toks)
+    if "u" in w:  # "make a u turn"
+        return t == "around" and not has_dir
     if any(a in ("turn", "turning", "turns") and b == "around" for a, b in zip(toks, toks[1:])) and not has_dir:
         return t == "around"
     if has_dir:

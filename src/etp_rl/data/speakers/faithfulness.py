@@ -10,7 +10,7 @@ and knows nothing of the speaker that wrote it. Per clause:
 * a colour word always names the colour of the object after it;
 * "door" needs a door crossing on the path, "doorway" / "archway" / "opening" a door or opening crossing;
 * "left"/"right" after "on your"/"to the" with an object before it is that object's side; otherwise it is the
-  side of a turn of the path; "turn around" needs a turn-around;
+  side of a turn of the path; "turn around" (without left/right) needs a turn-around;
 * words naming stairs, the outdoors, things the house has not, ordinals or counts are always violations.
 """
 
@@ -35,7 +35,7 @@ from .r2r_words import (
 __all__ = ["check_instruction"]
 
 _EXIT = ("exit", "exiting", "leave", "leaving", "out")
-_STOP = ("stop", "wait", "halt", "stand", "pause")
+_STOP = ("stop", "wait", "halt", "stand", "pause")  # as clause_bank's stop type
 
 
 def check_instruction(text: str, desc: PathDescription) -> list[str]:
@@ -106,8 +106,11 @@ def check_instruction(text: str, desc: PathDescription) -> list[str]:
                         out.append(f"no object named here is on the {w} ({clause!r})")
                 elif w not in sides:
                     out.append(f"the path never turns {w} ({clause!r})")
-            elif w == "around" and i and toks[i - 1] in ("turn", "turning") and "around" not in turns:
+            elif w == "around" and i and toks[i - 1] in ("turn", "turning") and "around" not in turns and \
+                    not {"left", "right"} & set(toks):  # "make a left turn around the corner" is a left turn
                 out.append(f"the path has no turn around ({clause!r})")
+            elif w == "u" and toks[i + 1:i + 2] == ["turn"] and "around" not in turns:
+                out.append(f"the path has no u-turn ({clause!r})")
             elif w in UNUSABLE or (w in ORDINAL_WORDS and not (w == "first" and i == 0)) or \
                     (w in NUMBER_WORDS and not (w == "one" and toks[i + 1:i + 2] in (["more"], ["of"]))):
                 out.append(f"{w!r} names something the path does not have ({clause!r})")

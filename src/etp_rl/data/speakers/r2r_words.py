@@ -39,7 +39,7 @@ ROOM_PHRASES: dict[str, str] = {
 # phrase -> house categories it may name (the first word of a plural phrase is its singular)
 OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
     "table": ("table", "dining table", "coffee table", "kitchen island"),
-    "dining table": ("dining table",), "dining room table": ("dining table",), "kitchen table": ("table",),
+    "dining table": ("dining table",), "dining room table": ("dining table",), "kitchen table": ("table", "dining table", "coffee table", "kitchen island"),
     "coffee table": ("coffee table",), "island": ("kitchen island",), "kitchen island": ("kitchen island",),
     "couch": ("couch",), "sofa": ("couch",), "couches": ("couch",), "sofas": ("couch",),
     "chair": ("chair", "armchair", "office chair"), "chairs": ("chair",), "armchair": ("armchair",),
