@@ -51,3 +51,20 @@ def test_r2rlang_world_files_are_faithful():
         s = stats[f"r2r/{split}"]
         assert s["faithfulness_violations"] == 0 and s["episodes"] > 0
         assert 20 <= s["words_mean"] <= 35
+
+
+def test_tiny_r2rlang_world_generates_checked_clause_instructions(tmp_path):
+    from etp_rl.data.vlnce_files import load_split
+    from etp_rl.sim.house.world_generator import generate_world
+
+    m = json.loads((envs_root() / "house_r2rlang" / "manifest.json").read_text())
+    m["name"] = "tiny_r2rlang"
+    m["splits"] = {"train": {"houses": 1}, "val_unseen": {"houses": 1}}
+    m["episodes"]["r2r"].update(train=4, val_seen=1, val_unseen=2)
+    (tmp_path / "tiny_r2rlang").mkdir()
+    (tmp_path / "tiny_r2rlang" / "manifest.json").write_text(json.dumps(m))
+    stats = generate_world(str(tmp_path / "tiny_r2rlang"), tmp_path / "out", previews=False)
+    assert set(stats) == {"r2r/train", "r2r/val_seen", "r2r/val_unseen"}  # no rxr style in this manifest
+    assert all(s["faithfulness_violations"] == 0 for s in stats.values())
+    eps = load_split(tmp_path / "out" / "r2r", "train").episodes
+    assert len(eps) == 4 and all(15 <= len(e.instruction.instruction_text.split()) <= 45 for e in eps)

@@ -99,15 +99,13 @@ class ClauseSpeaker:
         weight_power: a template is drawn with weight ``count ** weight_power`` (0: all alike, 1: as in R2R).
 
     Examples:
-        >>> from etp_rl.data.speakers import LandmarkMention, PathDescription, PathSegment
-        >>> sofa = LandmarkMention("couch", "green", "front", 1.0, "living room")
-        >>> d = PathDescription((PathSegment("bedroom", "around", 3.1, 2.0, True),
-        ...                      PathSegment("hallway", "left", 1.6, 4.0, True),
-        ...                      PathSegment("living room", "straight", 0.0, 3.0, False)), "around", sofa,
-        ...                     "living room", 9.0)
-        >>> text = ClauseSpeaker(seed=0).speak(d)
-        >>> "right" in text.lower().split()
-        False
+        >>> from etp_rl.data.speakers import PathDescription, PathSegment
+        >>> from etp_rl.data.speakers.faithfulness import check_instruction
+        >>> d = PathDescription((PathSegment("kitchen", "left", 1.6, 2.0, False),
+        ...                      PathSegment("hallway", "right", -1.6, 5.0, True)), "left", None, "hallway", 7.0)
+        >>> text = ClauseSpeaker(seed=1).speak(d)
+        >>> check_instruction(text, d), "right" in text.lower() or "hall" in text.lower()
+        ([], True)
     """
 
     task_id = 1  # R2R-style

@@ -114,7 +114,7 @@ _COUNT = "pair set row"
 UNUSABLE: dict[str, str] = {}
 for _reason, _ws in (("stairs or another floor", _STAIRS), ("outdoors or outside the house", _OUTSIDE),
                      ("a room type the house has not", _ROOMS), ("an object or attribute the house has not", _OBJECTS),
-                     ("a count", _COUNT)):
+                     ("a count or distance the path description does not record", _COUNT)):
     for _w in _ws.split():
         UNUSABLE.setdefault(_w, _reason)
 # words that are slots or safe literal words take precedence over the lists above
