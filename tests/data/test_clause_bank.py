@@ -52,10 +52,10 @@ def test_unusable_clauses_say_why(clause, reason):
 
 
 def test_dir_roles():
-    assert dir_role("turn {DIR} into the {ROOM}".split()) == "turn"
-    assert dir_role("walk past the {OBJ} on your {DIR}".split()) == "side"
-    assert dir_role("go through the {DIR} {DOOR}".split()) == "other"
-    assert dir_role("walk forward".split()) is None
+    assert dir_role(["turn", "{DIR}", "into", "the", "{ROOM}"]) == "turn"
+    assert dir_role(["walk", "past", "the", "{OBJ}", "on", "your", "{DIR}"]) == "side"
+    assert dir_role(["go", "through", "the", "{DIR}", "{DOOR}"]) == "other"
+    assert dir_role(["walk", "forward"]) is None
 
 
 def test_reads_train_only(tmp_path):

@@ -5,10 +5,10 @@ import json
 
 import pytest
 
+from etp_rl.paths import envs_root
 from etp_rl.sim.house import generate_house
 from etp_rl.sim.house.catalog import FURNITURE, FURNITURE_R2R
 from etp_rl.sim.house.world import load_world
-from etp_rl.paths import envs_root
 
 
 def _objects(h):

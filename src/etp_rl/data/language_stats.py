@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
-from typing import Iterable
+from collections.abc import Iterable
 
 __all__ = ["language_stats", "main"]
 

@@ -1,6 +1,6 @@
 """Mine R2R train instructions into a bank of typed clause templates (rule-based, deterministic).
 
-    python -m etp_rl.data.speakers.clause_bank --r2r ../shared/data/r2r/R2R_train.json
+    python -m etp_rl.data.speakers.clause_bank      # --r2r ../shared/data/r2r/R2R_train.json (the default)
 
 Each instruction is split into clauses (at ``. , ; ! ?``, "and", "then"); each clause gets a type (``start``
 turn, ``exit`` a room, ``along`` a room, ``pass`` a landmark, ``door``, ``enter`` a room, ``turn``, ``walk``,
@@ -37,14 +37,25 @@ from .r2r_words import (
     words,
 )
 
-__all__ = ["BANK_PATH", "BANK_VERSION", "CLAUSE_TYPES", "load_bank", "mine_bank", "split_clauses", "template_of"]
+__all__ = [
+    "BANK_PATH",
+    "BANK_VERSION",
+    "CLAUSE_TYPES",
+    "clause_type",
+    "dir_role",
+    "load_bank",
+    "mine_bank",
+    "save_bank",
+    "split_clauses",
+    "template_of",
+]
 
 BANK_VERSION = 1
 BANK_PATH = Path(__file__).with_name("r2r_clauses.json.gz")
 CLAUSE_TYPES = ("start", "exit", "enter", "along", "door", "pass", "turn", "walk", "stop")
 SLOTS = ("ROOM", "OBJ", "OBJS", "COLOUR", "DIR", "DOOR", "ORD", "NUM")
 
-_SPLIT = re.compile(r"[.,;!?:()\"]+|\band then\b|\bthen\b|\band\b", re.I)
+_SPLIT = re.compile(r"[.,;!?:()\"]+|\band then\b|\bthen\b|\band\b", re.IGNORECASE)
 # words that may follow "the"/"a" without naming something the path description lacks
 SAFE_NOUNS = frozenset(
     "room rooms end way middle area corner side front back center centre edge left right direction rest next "

@@ -51,7 +51,7 @@ class _Template:
     role: str | None
 
     @classmethod
-    def of(cls, text: str, weight: float) -> "_Template":
+    def of(cls, text: str, weight: float) -> _Template:
         toks = text.split()
         return cls(text, weight, frozenset(w for w in toks if w.startswith("{")), dir_role(toks))
 
@@ -120,7 +120,7 @@ class ClauseSpeaker:
 
     # -- one clause -----------------------------------------------------------------------------------------
     @staticmethod
-    def _fillable(t: "_Template", f: _Facts) -> bool:
+    def _fillable(t: _Template, f: _Facts) -> bool:
         has = t.slots
         if "{ROOM}" in has and f.room is None:
             return False

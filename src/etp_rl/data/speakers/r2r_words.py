@@ -125,7 +125,7 @@ _WORD = re.compile(r"[a-z0-9']+")
 _ADVERB_NEXT = frozenset({"there", "here", "in", "at", "by", "next", "before", "after", "outside", "inside", "past",
                           "behind", "beside", "where", "when", "as", "into", "under", "between", "near", "on",
                           "through", "up", "to", "of", "away", "now", "beneath", "underneath", "across", "around",
-                          "below", "above", "along", "across", "out", "then", "and", "onto", "until", "against"})
+                          "below", "above", "along", "out", "then", "and", "onto", "until", "against"})
 
 
 def words(text: str) -> list[str]:
