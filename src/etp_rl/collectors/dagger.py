@@ -87,8 +87,14 @@ def make_dagger_collector(
     beta: float = 1.0,
     **collector_kwargs,
 ) -> tuple[Collector, DAggerMixingPolicy]:
-    """A ``torchrl.collectors.Collector`` driven by ``DAggerMixingPolicy(actor, beta)`` (random exploration)."""
+    """A ``torchrl.collectors.Collector`` driven by ``DAggerMixingPolicy(actor, beta)`` (random exploration).
+
+    ``policy_device`` / ``env_device`` / ``storing_device`` in ``collector_kwargs`` go to the collector, which
+    moves each step's observations to the policy's device and the actions back; the mixing policy (its ``beta``
+    buffer included) is put on ``policy_device``."""
     policy = DAggerMixingPolicy(actor, beta)
+    if collector_kwargs.get("policy_device") is not None:
+        policy = policy.to(collector_kwargs["policy_device"])
     collector_kwargs.setdefault("auto_register_policy_transforms", False)
     collector_kwargs.setdefault("exploration_type", ExplorationType.RANDOM)
     collector = Collector(

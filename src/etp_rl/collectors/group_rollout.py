@@ -64,6 +64,7 @@ def group_rollout(
     exploration_type: ExplorationType = ExplorationType.RANDOM,
     group_id_key: NestedKey = "group_id",
     returns_key: NestedKey = "episode_return",
+    storing_device: torch.device | str | None = None,
 ) -> TensorDictBase:
     """Run ``len(group_ids)`` groups of ``group_size`` rollouts, each group from one start state.
 
@@ -81,6 +82,8 @@ def group_rollout(
         first_traj_id: ``("collector", "traj_ids")`` of slot 0 (slot i gets ``first_traj_id + i``).
         exploration_type: ``RANDOM`` (sampling) by default; ``DETERMINISTIC`` for greedy evaluation.
         group_id_key, returns_key: output keys.
+        storing_device: where the batch is stacked (None: the env's device). Each step's observations go to
+            the policy's device and its actions back through ``env.rollout(auto_cast_to_device=True)``.
 
     Returns:
         TensorDict ``[B, T]`` with the env/policy entries plus ``group_id_key`` ``[B, T]``,
@@ -113,7 +116,8 @@ def group_rollout(
                     f"{type(_base_env(env)).__name__}. Use reset_mode='episode_ids' for an env taking episode ids."
                 )
         data = env.rollout(
-            max_steps, policy, auto_reset=False, tensordict=td0, break_when_all_done=True
+            max_steps, policy, auto_reset=False, tensordict=td0, break_when_all_done=True,
+            auto_cast_to_device=policy is not None, storing_device=storing_device,
         )  # [B, T]; a finished slot's later rows repeat its last step
     done = data.get(("next", "done"))
     while done.ndim > data.ndim:

@@ -17,6 +17,8 @@ seed: 0  # global seed: torch, numpy, python and the env's episode schedule
 init_from: null  # checkpoint file or run directory of the previous stage (null: from scratch / none)
 resume: false  # continue this run directory's latest checkpoint
 num_threads: null  # torch intra-op threads; null = torch's default. Use 1 when other jobs share the cores
+# --- scale (docs/scale.md)
+device: auto  # learner device: auto (CUDA when available) | cpu | cuda | cuda:N; envs, map and expert stay on the CPU
 hydra:
   run:
     dir: runs/${stage.name}/${now:%Y-%m-%d_%H-%M-%S}

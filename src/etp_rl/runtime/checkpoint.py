@@ -15,24 +15,36 @@ from typing import Any
 import numpy as np
 import torch
 
+from etp_rl.runtime.device import to_cpu
+
 __all__ = ["save_checkpoint", "load_checkpoint", "latest_checkpoint", "rng_state", "set_rng_state"]
 
 _CKPT_RE = re.compile(r"ckpt_(\d+)\.pt$")
 
 
 def rng_state() -> dict[str, Any]:
-    """The python, numpy and torch global RNG states."""
-    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    """The python, numpy and torch global RNG states (and the CUDA ones, where there is a GPU)."""
+    state = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore ``rng_state()``; CUDA states are restored where this machine has as many GPUs (a run resumed on
+    another device keeps its CPU streams)."""
     random.setstate(state["python"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
+    cuda = state.get("cuda")
+    if cuda is not None and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(cuda)
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
-    """Write ``payload`` (state dicts, iteration, RNG state, ...) atomically to ``path``."""
+    """Write ``payload`` (state dicts, iteration, RNG state, ...) atomically to ``path``, every tensor moved to
+    the CPU first (a checkpoint holds no device; ``load_checkpoint`` maps it to the CPU)."""
+    payload = to_cpu(payload)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")

@@ -22,12 +22,22 @@ __all__ = ["init_distributed", "rank", "world_size", "is_main", "average_gradien
 log = logging.getLogger(__name__)
 
 
-def init_distributed() -> tuple[int, int]:
-    """Join the process group when launched by ``torchrun`` (``WORLD_SIZE`` > 1); returns (rank, world size)."""
+def init_distributed(device: torch.device | str | None = None) -> tuple[int, int]:
+    """Join the process group when launched by ``torchrun`` (``WORLD_SIZE`` > 1); returns (rank, world size).
+
+    ``device`` is this rank's learner device: on a GPU (``cuda:LOCAL_RANK``) the rank binds to it and joins with
+    NCCL; on the CPU with gloo. None: NCCL when CUDA is available, else gloo.
+    """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
-        backend = "nccl" if torch.cuda.is_available() else "gloo"
-        dist.init_process_group(backend)
+        on_gpu = torch.cuda.is_available() if device is None else torch.device(device).type == "cuda"
+        backend = "nccl" if on_gpu else "gloo"
+        if on_gpu:
+            gpu = torch.device(device) if device is not None else torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+            torch.cuda.set_device(gpu)
+            dist.init_process_group(backend, device_id=gpu)
+        else:
+            dist.init_process_group(backend)
         log.info("rank %d of %d joined (%s)", dist.get_rank(), world, backend)
     return rank(), world_size()
 

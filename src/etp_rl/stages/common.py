@@ -23,6 +23,7 @@ from etp_rl.envs import METRIC_KEYS, TopoNavEnv
 from etp_rl.envs.factory import WORLDS, env_config, make_env
 from etp_rl.models import ETPPlanner, make_planner
 from etp_rl.runtime import load_checkpoint, seed_everything
+from etp_rl.runtime.device import cap_threads, precision_for_device, resolve_device, rollout_kwargs
 from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
@@ -40,6 +41,7 @@ class RunContext:
     resume: bool
     rank: int = 0
     world_size: int = 1
+    device: torch.device = torch.device("cpu")  # the learner's (planner, losses, optimiser, update batches)
 
     @property
     def is_main(self) -> bool:
@@ -67,16 +69,17 @@ def _hydra_output_dir() -> Path | None:
 def start_run(cfg: DictConfig) -> RunContext:
     """Join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's, or ``cfg.run_dir``) and
     write the resolved config before step 1 (rank 0)."""
-    rank, world = init_distributed()
-    if cfg.get("num_threads"):
-        torch.set_num_threads(int(cfg.num_threads))
+    device = resolve_device(cfg.get("device", "auto"))
+    rank, world = init_distributed(device)
+    cap_threads(cfg.get("num_threads"))
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         log.info("run folder: %s", run_dir)
     seed_everything(int(cfg.seed) + rank)
-    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world)
+    return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
+                      device=device)
 
 
 def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:
@@ -153,11 +156,12 @@ def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
 
 
 def build_planner(cfg: DictConfig, env: TopoNavEnv) -> ETPPlanner:
-    """The planner of ``cfg.model`` with feature sizes taken from the env's featuriser."""
+    """The planner of ``cfg.model`` with feature sizes taken from the env's featuriser, on ``cfg.device``."""
+    device = resolve_device(cfg.get("device", "auto"))
     model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
     model_cfg.update(rgb_dim=env.dims.rgb_dim, depth_dim=env.dims.depth_dim)
     model_cfg.pop("name", None)
-    return make_planner(model_cfg)
+    return make_planner(precision_for_device(model_cfg, device)).to(device)
 
 
 def load_planner_weights(planner: ETPPlanner, init_from: str | Path) -> dict[str, Any]:
@@ -209,7 +213,8 @@ def evaluate(
         if not bool(live.any()):
             break
         with set_exploration_type(exploration):
-            traj = env.rollout(env.max_steps + 1, policy, auto_reset=False, tensordict=td, break_when_all_done=True)
+            traj = env.rollout(env.max_steps + 1, policy, auto_reset=False, tensordict=td, break_when_all_done=True,
+                               **rollout_kwargs())  # observations to the policy's device, actions back
         done = traj["next", "done"].squeeze(-1)  # [B,T]
         last = done.float().argmax(1)  # first done step of each row
         final = traj["next"][torch.arange(B), last]

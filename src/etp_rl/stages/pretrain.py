@@ -39,11 +39,16 @@ MASK_TOKEN_ID = 103  # bert-base-uncased [MASK]
 
 def pretrain_losses(planner: ETPPlanner, batch, *, mask_prob: float, generator: torch.Generator
                     ) -> dict[str, torch.Tensor]:
-    """SAP and MLM losses and accuracies on a batch of step observations."""
-    logits = planner(batch)
-    sap, sap_acc = sap_loss(logits, batch[ACTION_MASK], batch[EXPERT_ACTION])
+    """SAP and MLM losses and accuracies on a batch of step observations.
+
+    The MLM masks are drawn on the CPU with ``generator`` (the same stream on any device), then the batch goes to
+    the planner's device."""
     masked, labels = mask_tokens(batch[INPUT_IDS], batch[ATTENTION_MASK], mask_token_id=MASK_TOKEN_ID,
                                  vocab_size=planner.cfg.vocab_size, mask_prob=mask_prob, generator=generator)
+    device = next(planner.parameters()).device
+    batch, masked, labels = batch.to(device), masked.to(device), labels.to(device)
+    logits = planner(batch)
+    sap, sap_acc = sap_loss(logits, batch[ACTION_MASK], batch[EXPERT_ACTION])
     mlm_logits = planner.mlm_logits(masked, batch[ATTENTION_MASK], batch[TASK_ID], obs=batch,
                                     positions=labels != -100)
     mlm, mlm_acc = mlm_loss(mlm_logits, labels[labels != -100])

@@ -82,7 +82,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         # --- collect: G rollouts of each episode, in one batch [B = groups*G, T]
         planner.train()
         group_ids = torch.arange(it * r.num_groups, (it + 1) * r.num_groups)[ctx.rank * num_groups:][:num_groups]
-        batch = group_rollout(env, actor, group_ids, group_size=G, max_steps=env.max_steps + 1)
+        batch = group_rollout(env, actor, group_ids, group_size=G, max_steps=env.max_steps + 1,
+                              storing_device=ctx.device)  # [B, T] on the learner's device
         t_collect = time.perf_counter() - t0
         # --- advantages: (R - mean_G) / (std_G + eps), broadcast to every step
         batch = advantage(batch)

@@ -26,6 +26,7 @@ from etp_rl.objectives.dagger import DAggerLoss
 from etp_rl.runtime import (
     MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl, rng_state, save_checkpoint,
 )
+from etp_rl.runtime.device import collector_device_kwargs
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.common import (
     NullLogger, build_env, build_planner, env_state, evaluate, restore_training_state, resume_or_init, selection_score,
@@ -74,6 +75,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                   "weight_sync_schemes": {"policy": SharedMemWeightSyncScheme(atomic=True)}}
     else:
         source, kwargs = env, {}
+    kwargs |= collector_device_kwargs(ctx.device, env.device)  # observations cross once per step, in the collector
     collector, mixer = make_dagger_collector(
         source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
