@@ -20,6 +20,7 @@ def test_two_process_sft_keeps_ranks_in_sync(tmp_path):
     r0 = json.loads((tmp_path / "rank0.json").read_text())
     r1 = json.loads((tmp_path / "rank1.json").read_text())
     assert r0["world"] == r1["world"] == 2
+    assert r0["backend"] == r1["backend"] == "gloo" and r0["device"] == r1["device"] == "cpu"
     assert r0["sum"] == pytest.approx(r1["sum"], rel=1e-6) and r0["abs"] == pytest.approx(r1["abs"], rel=1e-6)
     ckpts = sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir())
     assert ckpts == ["best.pt", "ckpt_2.pt"]
