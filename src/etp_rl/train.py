@@ -13,6 +13,7 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
+import etp_rl.conf  # noqa: F401  (its launcher-config warning filter)
 import etp_rl.config  # noqa: F401  (registers the typed schemas with Hydra's ConfigStore)
 
 log = logging.getLogger(__name__)
@@ -47,6 +48,7 @@ def run_stage(cfg: DictConfig) -> object:
 def main(cfg: DictConfig) -> None:
     try:
         run_stage(cfg)
+        log.info("stage %s finished", cfg.stage.name)  # with the start line, the job's span in its log
     except StageNotBuiltError as err:
         log.error("%s", err)
         print(f"error: {err}", file=sys.stderr)

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 
 __all__ = ["DEVICE_CHOICES", "resolve_device", "rollout_kwargs", "collector_device_kwargs", "precision_for_device",
-           "to_cpu", "cap_threads"]
+           "to_cpu", "cap_threads", "launcher_threads"]
 
 log = logging.getLogger(__name__)
 
@@ -119,3 +119,21 @@ def cap_threads(num_threads: int | None) -> None:
     torch.set_num_threads(n)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # read by worker processes started later
         os.environ.setdefault(var, str(n))
+
+
+def launcher_threads() -> int | None:
+    """Torch threads for one job of a parallel Hydra sweep: the machine's cores // ``hydra.launcher.n_jobs``
+    (joblib; -1 = one job per core), or ``hydra.launcher.cpus_per_task`` (submitit); None outside such a sweep."""
+    try:
+        from hydra.core.hydra_config import HydraConfig  # noqa: PLC0415
+
+        launcher = HydraConfig.get().launcher
+    except Exception:  # not under @hydra.main (tests call the stages directly), or no launcher node
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if launcher.get("n_jobs") is not None:
+        n = int(launcher.n_jobs)
+        return max(1, cores // (cores if n <= 0 else n))
+    if launcher.get("cpus_per_task"):
+        return int(launcher.cpus_per_task)
+    return None

@@ -23,7 +23,9 @@ from etp_rl.envs import METRIC_KEYS, TopoNavEnv
 from etp_rl.envs.factory import WORLDS, env_config, make_env
 from etp_rl.models import ETPPlanner, make_planner
 from etp_rl.runtime import load_checkpoint, seed_everything
-from etp_rl.runtime.device import cap_threads, precision_for_device, resolve_device, rollout_kwargs
+from etp_rl.runtime.device import (
+    cap_threads, launcher_threads, precision_for_device, resolve_device, rollout_kwargs,
+)
 from etp_rl.runtime.distributed import init_distributed
 
 __all__ = [
@@ -71,12 +73,12 @@ def start_run(cfg: DictConfig) -> RunContext:
     write the resolved config before step 1 (rank 0)."""
     device = resolve_device(cfg.get("device", "auto"))
     rank, world = init_distributed(device)
-    cap_threads(cfg.get("num_threads"))
+    cap_threads(cfg.get("num_threads") or launcher_threads())  # parallel sweep jobs share the cores
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-        log.info("run folder: %s", run_dir)
+        log.info("run folder: %s (device %s, %d torch threads)", run_dir, device, torch.get_num_threads())
     seed_everything(int(cfg.seed) + rank)
     return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
                       device=device)
