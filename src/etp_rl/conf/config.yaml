@@ -18,6 +18,11 @@ init_from: null  # checkpoint file or run directory of the previous stage (null:
 resume: false  # continue this run directory's latest checkpoint
 num_threads: null  # torch intra-op threads; null = torch's default. Use 1 when other jobs share the cores
 # --- scale (docs/scale.md)
+logger: []  # trackers beside metrics.jsonl (torchrl.record.loggers): any of [csv, tensorboard, wandb, mlflow]
+trackers:
+  project: etp-rl  # W&B project / MLflow experiment
+  mlflow_uri: null  # MLflow tracking URI (null: a file store in <run>/trackers/mlruns)
+  wandb_mode: null  # online | offline | disabled (null: W&B's default, or WANDB_MODE)
 device: auto  # learner device: auto (CUDA when available) | cpu | cuda | cuda:N; envs, map and expert stay on the CPU
 hydra:
   run:

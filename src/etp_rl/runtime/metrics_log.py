@@ -23,9 +23,11 @@ class MetricsLogger:
     """Writes ``metrics.jsonl`` (every key) and ``metrics.csv`` (columns fixed by the first row) in ``run_dir``.
 
     On resume, rows with ``iteration > resume_from`` are dropped so the log equals an uninterrupted run's.
+    ``sinks`` (e.g. ``runtime.trackers.Trackers``) get each row after it is written here (``sink.log(row)``).
     """
 
-    def __init__(self, run_dir: str | Path, resume_from: int | None = None) -> None:
+    def __init__(self, run_dir: str | Path, resume_from: int | None = None, sinks=None) -> None:
+        self.sinks = [s for s in (sinks if isinstance(sinks, list | tuple) else [sinks]) if s is not None]
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.jsonl = self.run_dir / "metrics.jsonl"
@@ -53,6 +55,8 @@ class MetricsLogger:
         with open(self.jsonl, "a") as f:
             f.write(json.dumps(row) + "\n")
         self._write_csv(row)
+        for sink in self.sinks:
+            sink.log(row)
 
 
 def read_jsonl(path: str | Path) -> list[dict[str, Any]]:

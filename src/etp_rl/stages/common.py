@@ -27,6 +27,7 @@ from etp_rl.runtime.device import (
     cap_threads, launcher_threads, precision_for_device, resolve_device, rollout_kwargs,
 )
 from etp_rl.runtime.distributed import init_distributed
+from etp_rl.runtime.trackers import open_trackers
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
@@ -44,6 +45,7 @@ class RunContext:
     rank: int = 0
     world_size: int = 1
     device: torch.device = torch.device("cpu")  # the learner's (planner, losses, optimiser, update batches)
+    trackers: Any = None  # runtime.trackers.Trackers of ``cfg.logger`` on rank 0 (None: metrics.jsonl only)
 
     @property
     def is_main(self) -> bool:
@@ -80,8 +82,12 @@ def start_run(cfg: DictConfig) -> RunContext:
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         log.info("run folder: %s (device %s, %d torch threads)", run_dir, device, torch.get_num_threads())
     seed_everything(int(cfg.seed) + rank)
+    trackers = open_trackers(cfg.get("logger"), run_dir, exp_name=f"{cfg.stage.name}-{run_dir.name}",
+                             settings=cfg.get("trackers"),
+                             config=OmegaConf.to_container(cfg, resolve=True) if cfg.get("logger") else None,
+                             ) if rank == 0 else None
     return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
-                      device=device)
+                      device=device, trackers=trackers)
 
 
 def subset_of(trajectory_id: Any, subset: str, *, num_buckets: int = 10, rft_buckets: int = 1) -> bool:

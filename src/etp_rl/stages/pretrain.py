@@ -145,7 +145,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         set_rng_state(ckpt["rng"])
         gen.set_state(ckpt["gen"])
         start, best = ckpt["iteration"], ckpt["best_score"]
-    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
 
     def save(it_next: int, name: str) -> None:
         save_checkpoint(ctx.run_dir / "checkpoints" / name, {

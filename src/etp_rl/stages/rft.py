@@ -63,7 +63,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
-    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
+    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
+              if ctx.is_main
               else NullLogger())
     trainable = [p for p in planner.parameters() if p.requires_grad]
 

@@ -80,7 +80,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
     start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
-    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
+    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
+              if ctx.is_main
               else NullLogger())
 
     def save(it_next: int, path_name: str) -> None:
