@@ -33,3 +33,11 @@ def box_cfg(stage: str, run_dir: Path, *overrides: str):
             "model.hidden_size=32", "model.ffn_size=64", "model.num_text_layers=1", "model.num_dpft_layers=1"]
     with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
         return compose("config", overrides=base + list(overrides))
+
+
+def build_env(*args, **kwargs):
+    """``etp_rl.stages.common.build_env`` by a name that worker processes (collector workers, Ray actors) can
+    unpickle: importing this module there registers the box world first. PYTHONPATH must hold tests/stages."""
+    from etp_rl.stages.common import build_env as build  # noqa: PLC0415
+
+    return build(*args, **kwargs)

@@ -18,7 +18,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType
 
-__all__ = ["teacher_ratio", "DAggerMixingPolicy", "make_dagger_collector"]
+__all__ = ["teacher_ratio", "DAggerMixingPolicy", "make_dagger_collector", "make_dagger_ray_collector"]
 
 
 def teacher_ratio(
@@ -99,5 +99,44 @@ def make_dagger_collector(
     collector_kwargs.setdefault("exploration_type", ExplorationType.RANDOM)
     collector = Collector(
         create_env_fn, policy, frames_per_batch=frames_per_batch, total_frames=total_frames, **collector_kwargs
+    )
+    return collector, policy
+
+
+def make_dagger_ray_collector(
+    create_env_fns: list[Callable[[], EnvBase]],
+    actor: TensorDictModuleBase,
+    *,
+    frames_per_batch: int,
+    total_frames: int = -1,
+    beta: float = 1.0,
+    ray_init_config: dict | None = None,
+    remote_config: dict | None = None,
+    **collector_kwargs,
+):
+    """TorchRL's ``RayCollector``: one remote ``Collector`` per env factory (Ray actors, on a local or a real Ray
+    cluster), each driven by a copy of ``DAggerMixingPolicy(actor, beta)``; batches come back stacked
+    ``[len(create_env_fns), ...]`` as from ``Collector(num_collectors=k, cat_results="stack")``.
+
+    ``collector_kwargs`` go to every remote ``Collector`` (``reset_at_each_iter``, ``exploration_type``, the
+    device arguments). Remote weights (``beta`` included: it is a buffer) are refreshed by
+    ``collector.update_policy_weights_()``; call it after ``set_beta`` and before the next batch.
+    ``ray_init_config``: ``ray.init`` arguments (``{"address": "auto"}`` joins a running cluster, ``{"num_cpus":
+    2}`` starts a local one); ``remote_config``: each remote collector's Ray resources (``num_cpus``, ``num_gpus``).
+    """
+    from torchrl.collectors.distributed import RayCollector  # noqa: PLC0415  (needs the ``ray`` package)
+
+    policy = DAggerMixingPolicy(actor, beta)
+    if collector_kwargs.get("policy_device") is not None:
+        policy = policy.to(collector_kwargs["policy_device"])
+    collector_kwargs.setdefault("auto_register_policy_transforms", False)
+    collector_kwargs.setdefault("exploration_type", ExplorationType.RANDOM)
+    # RayCollector sets these on every remote Collector itself (its own arguments win over collector_kwargs)
+    own = {k: collector_kwargs.pop(k) for k in ("exploration_type", "reset_at_each_iter", "policy_device",
+                                                "env_device", "storing_device") if k in collector_kwargs}
+    collector = RayCollector(
+        list(create_env_fns), policy, frames_per_batch=frames_per_batch, total_frames=total_frames, sync=True,
+        num_collectors=len(create_env_fns), collector_class=Collector, collector_kwargs=collector_kwargs,
+        ray_init_config=ray_init_config, remote_configs=remote_config, **own,
     )
     return collector, policy

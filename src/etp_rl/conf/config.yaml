@@ -23,6 +23,11 @@ trackers:
   project: etp-rl  # W&B project / MLflow experiment
   mlflow_uri: null  # MLflow tracking URI (null: a file store in <run>/trackers/mlruns)
   wandb_mode: null  # online | offline | disabled (null: W&B's default, or WANDB_MODE)
+ray:  # sft.collector=ray
+  address: null  # a running cluster (ray.init(address=...), e.g. auto or ray://head:10001); null: start a local one
+  num_cpus: 2  # CPUs of that local cluster
+  num_cpus_per_worker: 1  # Ray resources of each remote collector
+  num_gpus_per_worker: null  # null: 1/num_collectors when device is CUDA, else 0
 device: auto  # learner device: auto (CUDA when available) | cpu | cuda | cuda:N; envs, map and expert stay on the CPU
 hydra:
   run:

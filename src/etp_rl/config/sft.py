@@ -28,6 +28,9 @@ class SFTConfig:
     num_collectors: int = 1
     """Collector processes (``Collector(num_collectors=k)``); ``num_envs`` is split across them. Exact resume
     (same result as an uninterrupted run) holds for 1; with k > 1 a resumed run restarts the workers' streams."""
+    collector: str = "local"
+    """local (``Collector``: in process, or ``num_collectors`` worker processes) | ray (TorchRL's ``RayCollector``
+    with ``num_collectors`` remote collectors; root ``ray.*`` settings, docs/scale.md)."""
     train_subset: str = "sft"
     """Part of the training episodes: sft (90 %) | rft (10 %) | all. The paper's 90/10 split."""
     eval_every: int = 10

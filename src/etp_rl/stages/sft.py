@@ -76,9 +76,20 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     else:
         source, kwargs = env, {}
     kwargs |= collector_device_kwargs(ctx.device, env.device)  # observations cross once per step, in the collector
-    collector, mixer = make_dagger_collector(
-        source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
-        exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
+    explore = ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC
+    ray = s.collector == "ray"
+    if s.collector not in ("local", "ray"):
+        raise ValueError(f"sft.collector must be 'local' or 'ray', got {s.collector!r}")
+    if ray:  # TorchRL's RayCollector: the same env factory and mixing policy on Ray actors (docs/scale.md)
+        from etp_rl.stages.sft_ray import ray_dagger_collector  # noqa: PLC0415
+
+        collector, mixer = ray_dagger_collector(
+            cfg, ctx, actor, frames=frames, total_frames=frames * max(s.num_iters, 1), build_env=build_env,
+            reset_at_each_iter=True, exploration_type=explore, **collector_device_kwargs(ctx.device, env.device))
+    else:
+        collector, mixer = make_dagger_collector(
+            source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1),
+            reset_at_each_iter=True, exploration_type=explore, **kwargs)
     start, best = restore_training_state(ckpt, optimizer, scheduler, env)  # exact resume (None: fresh start)
     logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
               if ctx.is_main
@@ -101,6 +112,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         beta = teacher_ratio(it, initial=s.teacher_initial, decay_interval=s.teacher_decay_interval,
                              floor=s.teacher_floor, minimum=s.teacher_min)
         mixer.set_beta(beta)
+        if k > 1 or ray:  # worker / remote copies get this beta and the last step's weights before collecting
+            collector.update_policy_weights_()
         planner.train()
         batch = next(it_data)  # [B, T] self-contained steps, each with its expert label
         t_collect = time.perf_counter() - t0
@@ -113,8 +126,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             torch.nn.utils.clip_grad_norm_(planner.parameters(), o.max_grad_norm)
         optimizer.step()
         scheduler.step()
-        if k > 1:
-            collector.update_policy_weights_()
         done = batch["next", "done"].squeeze(-1)
         row = {"iteration": it, "train/loss_bc": out["loss_bc"].item(), "train/expert_agreement": out["accuracy"].item(),
                "train/teacher_ratio": beta, "train/lr": scheduler.get_last_lr()[0],
