@@ -10,6 +10,7 @@ from torchrl.envs import EnvBase
 
 from _box_world import box_cfg
 from etp_rl.collectors import dagger
+from etp_rl.stages import rft
 from etp_rl.train import run_stage
 
 torch.set_num_threads(1)
@@ -36,6 +37,14 @@ def test_pipeline_on_explicit_cpu_makes_every_device_crossing(tmp_path, monkeypa
             moves.append(bool(kw.get("non_blocking")))
         return orig_to(self, *a, **kw)
 
+    groups = []
+    orig_group = rft.group_rollout
+
+    def group_rollout(*a, **kw):
+        groups.append(kw.get("storing_device"))
+        return orig_group(*a, **kw)
+
+    monkeypatch.setattr(rft, "group_rollout", group_rollout)
     monkeypatch.setattr(dagger, "Collector", collector)
     monkeypatch.setattr(EnvBase, "rollout", rollout)
     monkeypatch.setattr(TensorDict, "to", to)
@@ -53,7 +62,7 @@ def test_pipeline_on_explicit_cpu_makes_every_device_crossing(tmp_path, monkeypa
     # every planner rollout (evaluation of each stage, RFT's group rollouts) casts to the policy's device per
     # step; the expert's pretraining rollouts stay on the env's device (the expert lives there)
     assert len(planner_rollouts) >= 5 and all(r["auto_cast"] for r in planner_rollouts), planner_rollouts
-    assert any(r["storing"] == CPU for r in planner_rollouts)  # group rollouts stacked on the learner's device
+    assert groups == [CPU]  # the group rollouts' batch is returned on the learner's device
     assert moves.count(True) >= 10  # TorchRL's per-step moves (policy device, then env device) ran
 
 

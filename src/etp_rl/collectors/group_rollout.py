@@ -82,8 +82,9 @@ def group_rollout(
         first_traj_id: ``("collector", "traj_ids")`` of slot 0 (slot i gets ``first_traj_id + i``).
         exploration_type: ``RANDOM`` (sampling) by default; ``DETERMINISTIC`` for greedy evaluation.
         group_id_key, returns_key: output keys.
-        storing_device: where the batch is stacked (None: the env's device). Each step's observations go to
-            the policy's device and its actions back through ``env.rollout(auto_cast_to_device=True)``.
+        storing_device: where the batch is returned (None: the env's device), moved there once. Each step's
+            observations go to the policy's device and its actions back through
+            ``env.rollout(auto_cast_to_device=True)``.
 
     Returns:
         TensorDict ``[B, T]`` with the env/policy entries plus ``group_id_key`` ``[B, T]``,
@@ -117,8 +118,10 @@ def group_rollout(
                 )
         data = env.rollout(
             max_steps, policy, auto_reset=False, tensordict=td0, break_when_all_done=True,
-            auto_cast_to_device=policy is not None, storing_device=storing_device,
+            auto_cast_to_device=policy is not None,
         )  # [B, T]; a finished slot's later rows repeat its last step
+    if storing_device is not None:  # stacked on the env's device (TorchRL's partial-step merge needs it there)
+        data = data.to(storing_device)
     done = data.get(("next", "done"))
     while done.ndim > data.ndim:
         done = done.any(-1)
