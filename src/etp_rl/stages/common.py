@@ -24,7 +24,11 @@ from etp_rl.envs.selection import subset_of
 from etp_rl.models import ETPPlanner, make_planner
 from etp_rl.config.validation import check_config
 from etp_rl.runtime import load_checkpoint, lock_run_folder, seed_everything
+from etp_rl.runtime.device import (
+    cap_threads, launcher_threads, precision_for_device, resolve_device, rollout_kwargs,
+)
 from etp_rl.runtime.distributed import init_distributed
+from etp_rl.runtime.trackers import open_trackers
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
@@ -41,6 +45,8 @@ class RunContext:
     rank: int = 0
     world_size: int = 1
     keep_checkpoints: int = 2
+    device: torch.device = torch.device("cpu")  # the learner's (planner, losses, optimiser, update batches)
+    trackers: Any = None  # runtime.trackers.Trackers of ``cfg.logger`` on rank 0 (None: metrics.jsonl only)
 
     @property
     def is_main(self) -> bool:
@@ -69,17 +75,21 @@ def start_run(cfg: DictConfig) -> RunContext:
     """Check the whole config, join torchrun's group (if any), seed (seed + rank), pick the run folder (Hydra's,
     or ``cfg.run_dir``), lock it and write the resolved config before step 1 (rank 0)."""
     check_config(cfg)  # every key's type and range, before any expensive work
-    rank, world = init_distributed()
-    if cfg.get("num_threads"):
-        torch.set_num_threads(int(cfg.num_threads))
+    device = resolve_device(cfg.get("device", "auto"))
+    rank, world = init_distributed(device)
+    cap_threads(cfg.get("num_threads") or launcher_threads())  # parallel sweep jobs share the cores
     run_dir = Path(cfg.get("run_dir") or _hydra_output_dir() or Path.cwd() / "runs" / cfg.stage.name)
     if rank == 0:
         lock_run_folder(run_dir)  # a second run in this folder fails here, naming the process that holds it
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-        log.info("run folder: %s", run_dir)
+        log.info("run folder: %s (device %s, %d torch threads)", run_dir, device, torch.get_num_threads())
     seed_everything(int(cfg.seed) + rank)
+    trackers = open_trackers(cfg.get("logger"), run_dir, exp_name=f"{cfg.stage.name}-{run_dir.name}",
+                             settings=cfg.get("trackers"),
+                             config=OmegaConf.to_container(cfg, resolve=True) if cfg.get("logger") else None,
+                             ) if rank == 0 else None
     return RunContext(run_dir=run_dir, resume=bool(cfg.get("resume", False)), rank=rank, world_size=world,
-                      keep_checkpoints=int(cfg.get("keep_checkpoints", 2)))
+                      keep_checkpoints=int(cfg.get("keep_checkpoints", 2)), device=device, trackers=trackers)
 
 
 def build_env(
@@ -111,11 +121,12 @@ def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
 
 
 def build_planner(cfg: DictConfig, env: TopoNavEnv) -> ETPPlanner:
-    """The planner of ``cfg.model`` with feature sizes taken from the env's featuriser."""
+    """The planner of ``cfg.model`` with feature sizes taken from the env's featuriser, on ``cfg.device``."""
+    device = resolve_device(cfg.get("device", "auto"))
     model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
     model_cfg.update(rgb_dim=env.dims.rgb_dim, depth_dim=env.dims.depth_dim)
     model_cfg.pop("name", None)
-    return make_planner(model_cfg)
+    return make_planner(precision_for_device(model_cfg, device)).to(device)
 
 
 def load_planner_weights(planner: ETPPlanner, init_from: str | Path) -> dict[str, Any]:
@@ -169,7 +180,8 @@ def evaluate(
         if not bool(live.any()):
             break
         with set_exploration_type(exploration):
-            traj = env.rollout(env.max_steps + 1, policy, auto_reset=False, tensordict=td, break_when_all_done=True)
+            traj = env.rollout(env.max_steps + 1, policy, auto_reset=False, tensordict=td, break_when_all_done=True,
+                               **rollout_kwargs())  # observations to the policy's device, actions back
         done = traj["next", "done"].squeeze(-1)  # [B,T]
         last = done.float().argmax(1)  # first done step of each row
         final = traj["next"][torch.arange(B), last]

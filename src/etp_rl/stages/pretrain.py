@@ -38,11 +38,17 @@ MASK_TOKEN_ID = 103  # bert-base-uncased [MASK]
 
 def pretrain_losses(planner: PrecisionPlanner | ETPPlanner, batch, *, mask_prob: float, generator: torch.Generator
                     ) -> dict[str, torch.Tensor]:
-    """SAP and MLM losses and accuracies on a batch of step observations."""
-    logits = planner(batch)
-    sap, sap_acc = sap_loss(logits, batch[ACTION_MASK], batch[EXPERT_ACTION])
+    """SAP and MLM losses and accuracies on a batch of step observations.
+
+    The MLM masks are drawn on the CPU with ``generator`` (the same stream on any device), then the batch goes to
+    the planner's device."""
     masked, labels = mask_tokens(batch[INPUT_IDS], batch[ATTENTION_MASK], mask_token_id=MASK_TOKEN_ID,
                                  vocab_size=planner.cfg.vocab_size, mask_prob=mask_prob, generator=generator)
+    net = planner.planner if isinstance(planner, PrecisionPlanner) else planner
+    device = next(net.parameters()).device
+    batch, masked, labels = batch.to(device), masked.to(device), labels.to(device)
+    logits = planner(batch)
+    sap, sap_acc = sap_loss(logits, batch[ACTION_MASK], batch[EXPERT_ACTION])
     mlm_logits = planner.mlm_logits(masked, batch[ATTENTION_MASK], batch[TASK_ID], obs=batch,
                                     positions=labels != -100)
     mlm, mlm_acc = mlm_loss(mlm_logits, labels[labels != -100])
@@ -136,7 +142,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     gen = torch.Generator().manual_seed(int(cfg.seed))
     checkpoints = StageCheckpoints(ctx, "pretrain", model=planner, optimizer=optimizer, scheduler=scheduler, gen=gen)
     start = checkpoints.restore(ckpt)  # exact resume (None: fresh start)
-    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None)
+    logger = MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
 
     bar = tqdm(range(start, p.num_steps), desc="pretrain", initial=start, total=p.num_steps, dynamic_ncols=True)
     for it in bar:

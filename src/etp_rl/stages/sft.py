@@ -24,6 +24,7 @@ from etp_rl.collectors.dagger import make_dagger_collector, teacher_ratio
 from etp_rl.models import PrecisionPlanner, make_actor, updated_by
 from etp_rl.objectives.dagger import DAggerLoss
 from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl
+from etp_rl.runtime.device import collector_device_kwargs
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
 from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
@@ -69,13 +70,26 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                   "weight_sync_schemes": {"policy": SharedMemWeightSyncScheme(atomic=True)}}
     else:
         source, kwargs = env, {}
-    collector, mixer = make_dagger_collector(
-        source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1), reset_at_each_iter=True,
-        exploration_type=ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC, **kwargs)
+    kwargs |= collector_device_kwargs(ctx.device, env.device)  # observations cross once per step, in the collector
+    explore = ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC
+    ray = s.collector == "ray"
+    if s.collector not in ("local", "ray"):
+        raise ValueError(f"sft.collector must be 'local' or 'ray', got {s.collector!r}")
+    if ray:  # TorchRL's RayCollector: the same env factory and mixing policy on Ray actors (docs/scale.md)
+        from etp_rl.stages.sft_ray import ray_dagger_collector  # noqa: PLC0415
+
+        collector, mixer = ray_dagger_collector(
+            cfg, ctx, actor, frames=frames, total_frames=frames * max(s.num_iters, 1), build_env=build_env,
+            reset_at_each_iter=True, exploration_type=explore, **collector_device_kwargs(ctx.device, env.device))
+    else:
+        collector, mixer = make_dagger_collector(
+            source, actor, frames_per_batch=frames, total_frames=frames * max(s.num_iters, 1),
+            reset_at_each_iter=True, exploration_type=explore, **kwargs)
     checkpoints = StageCheckpoints(ctx, "sft", model=planner, optimizer=optimizer, scheduler=scheduler,
                                    env_state=env)
     start = checkpoints.restore(ckpt)  # exact resume (None: fresh start)
-    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None) if ctx.is_main
+    logger = (MetricsLogger(ctx.run_dir, resume_from=start - 1 if ckpt is not None else None, sinks=ctx.trackers)
+              if ctx.is_main
               else NullLogger())
 
     bar = tqdm(range(start, s.num_iters), desc="sft", initial=start, total=s.num_iters, dynamic_ncols=True,
@@ -87,6 +101,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         beta = teacher_ratio(it, initial=s.teacher_initial, decay_interval=s.teacher_decay_interval,
                              floor=s.teacher_floor, minimum=s.teacher_min)
         mixer.set_beta(beta)
+        if k > 1 or ray:  # worker / remote copies get this beta and the last step's weights before collecting
+            collector.update_policy_weights_()
         planner.train()
         batch = next(it_data)  # [B, T] self-contained steps, each with its expert label
         t_collect = time.perf_counter() - t0
@@ -100,8 +116,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         optimizer.step()
         fast.invalidate(updated_by(optimizer))
         scheduler.step()
-        if k > 1:
-            collector.update_policy_weights_()
         done = batch["next", "done"].squeeze(-1)
         row = {"iteration": it, "train/loss_bc": out["loss_bc"].item(), "train/expert_agreement": out["accuracy"].item(),
                "train/teacher_ratio": beta, "train/lr": scheduler.get_last_lr()[0],
