@@ -110,6 +110,8 @@ def compare(a: dict, b: dict) -> list[str]:
 
 
 if __name__ == "__main__":
+    from _kernels import KEY, kernel_signature
+
     torch.set_num_threads(1)
     with gzip.open(sys.argv[1], "wb") as f:
-        pickle.dump({name: record(name) for name in CASES}, f)
+        pickle.dump({name: record(name) for name in CASES} | {KEY: kernel_signature()}, f)

@@ -30,6 +30,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _kernels as K
 import _graph_rollout_record as R
 
 GOLDEN = Path(__file__).parent / "data" / "graph_env_rollouts.pkl.gz"
@@ -47,6 +48,7 @@ def _ended(rec: dict) -> int:
 
 @pytest.mark.parametrize("case", list(R.CASES))
 def test_graph_rollout_equals_golden_records(golden, case):
+    K.skip_unless_recorded_here(golden, GOLDEN.name)
     now = R.record(case)
     assert now["fingerprint"] == golden[case]["fingerprint"], "the val_unseen episodes differ from the golden file's"
     assert _ended(now) > 0, "no episode ended: the metrics at episode end are not covered"

@@ -29,6 +29,7 @@ pytestmark = pytest.mark.skipif(not (envs_root() / "house_default" / "r2r" / "va
                                 reason="house_default episodes not generated (run the house world generator)")
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _kernels as K
 import _rollout_record as R
 
 GOLDEN = Path(__file__).parent / "data" / "house_env_rollouts.pkl.gz"
@@ -42,6 +43,7 @@ def golden() -> dict:
 
 @pytest.mark.parametrize("case", list(R.CASES))
 def test_rollout_equals_golden_records(golden, case):
+    K.skip_unless_recorded_here(golden, GOLDEN.name)
     now = R.record(case)
     if now["fingerprint"] != golden[case]["fingerprint"]:
         pytest.skip(f"house_default episodes differ from those {GOLDEN.name} was recorded on (world regenerated)")

@@ -59,6 +59,9 @@ def pretrained(tmp_path_factory):
     ("rft", "rft.optim.lr=0", r"rft\.optim\.lr=0(\.0)?: must be a number in \(0"),
     ("pipeline", "rft.group_size=0", r"rft\.group_size=0: must be an integer >= 1"),
     ("pretrain", "keep_checkpoints=0", r"keep_checkpoints=0: must be an integer >= 1"),
+    ("sft", "device=gpu", r"device='gpu': must be auto \| cpu \| cuda \| cuda:N"),
+    ("sft", "logger=[tensorbord]", r"logger=\['tensorbord'\]: must be a list of any of csv \| tensorboard"),
+    ("sft", "sft.collector=dask", r"sft\.collector='dask': must be one of local \| ray"),
 ])
 def test_bad_config_fails_before_any_work_naming_the_key(tmp_path, stage, override, message):
     d = tmp_path / "run"
@@ -263,3 +266,10 @@ def test_shipped_configs_pass_the_checks(overrides):
 
     with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
         check_config(compose("config", overrides=overrides))
+
+
+def test_config_check_knows_every_tracker():
+    from etp_rl.config import validation
+    from etp_rl.runtime import trackers
+
+    assert validation.TRACKERS == trackers.TRACKERS

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 __all__ = ["RunConfig"]
 
@@ -19,3 +19,7 @@ class RunConfig:
     """torch intra-op threads; null = torch's default."""
     keep_checkpoints: int = 2
     """``ckpt_<iteration>.pt`` files kept beside ``best.pt`` (the newest; >= 1, so resume can fall back)."""
+    device: str = "auto"
+    """Learner device: ``auto`` (CUDA when available) | ``cpu`` | ``cuda`` | ``cuda:N``; envs stay on the CPU."""
+    logger: list[str] = field(default_factory=list)
+    """Trackers beside ``metrics.jsonl``: any subset of csv, tensorboard, wandb, mlflow."""

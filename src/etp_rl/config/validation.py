@@ -8,6 +8,7 @@ and raises one ``ConfigError`` listing every bad key as ``key=value: must be <al
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -91,6 +92,17 @@ def stage_list(v: Any) -> str | None:
 
 
 SUBSET = one_of("all", "sft", "rft")
+TRACKERS = ("csv", "tensorboard", "wandb", "mlflow")  # runtime.trackers.TRACKERS
+
+
+def device(v: Any) -> str | None:
+    ok = isinstance(v, str) and re.fullmatch(r"auto|cpu|cuda(:\d+)?", v.strip().lower()) is not None
+    return None if ok else "auto | cpu | cuda | cuda:N"
+
+
+def trackers(v: Any) -> str | None:
+    ok = isinstance(v, (list, tuple, ListConfig)) and all(t in TRACKERS for t in v)
+    return None if ok else "a list of any of " + " | ".join(TRACKERS)
 
 OPTIM: dict[str, Rule] = {
     "lr": number(0, lo_open=True), "weight_decay": number(0), "betas": betas, "warmup_steps": integer(0),
@@ -105,7 +117,7 @@ SOURCE: dict[str, Rule] = {
 
 RULES: dict[str, Mapping[str, Any]] = {
     "root": {"seed": integer(0), "resume": boolean, "num_threads": optional(integer(1)),
-             "keep_checkpoints": integer(1), "init_from": optional(text)},
+             "keep_checkpoints": integer(1), "init_from": optional(text), "device": device, "logger": trackers},
     "env": {"num_envs": integer(1), "max_steps": integer(1), "group_size": integer(1)},
     "pretrain": {
         "num_steps": integer(1), "batch_size": integer(1), "sap_weight": number(0), "mlm_weight": number(0),
@@ -117,6 +129,7 @@ RULES: dict[str, Mapping[str, Any]] = {
         "num_iters": integer(1), "num_envs": integer(1), "teacher_initial": number(0, 1),
         "teacher_decay_interval": integer(1), "teacher_floor": number(0, 1), "teacher_min": number(0, 1),
         "student_action": one_of("sample", "argmax"), "num_collectors": integer(1), "train_subset": SUBSET,
+        "collector": one_of("local", "ray"),
         "eval_every": integer(1), "eval_split": text, "eval_episodes": count_or_all, "select_metric": select_metric,
         "optim": OPTIM,
     },
