@@ -1,4 +1,4 @@
-"""Config key = constructor kwarg (STYLE §2/§6): rft.loss <-> GRPOLoss, rft.advantage <-> GroupAdvantage,
+"""Config key = constructor kwarg: rft.loss <-> GRPOLoss, rft.advantage <-> GroupAdvantage,
 env <-> TopoNavEnv knobs; and every default config composes."""
 
 from __future__ import annotations

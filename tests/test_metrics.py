@@ -167,7 +167,7 @@ def test_docstring_examples_run() -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# rewards (etpr1_reference §8.2)
+# rewards (docs/reference.md §8.2)
 
 
 def test_r2r_reward_known() -> None:

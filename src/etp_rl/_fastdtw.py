@@ -1,6 +1,6 @@
 """FastDTW (Salvador & Chan 2007) as one numba kernel over a batch of pairs, bit-equal to the ``fastdtw`` 0.3.4 package.
 
-Why: ``metrics.dtw_distance(dtw="fastdtw")`` reproduces the leaderboards' radius-1 FastDTW (spec §4.2), and the
+Why: ``metrics.dtw_distance(dtw="fastdtw")`` reproduces the leaderboards' radius-1 FastDTW (docs/conventions.md §4.2), and the
 package's pure-Python version (its Cython extension is not built here) spends ~26 µs per DTW cell, mostly in a
 ``numpy.linalg.norm`` call per cell. At episode end on the MP3D graphs that was a third of ``TopoNavEnv``'s time,
 and still ~20% with a per-pair pure-Python port; here the whole batch of finished episodes is one call.

@@ -1,8 +1,8 @@
 """VLN-CE episode metrics and the ETP-R1 RFT rewards, as pure batched torch functions.
 
 Names follow habitat-lab's measures (``distance_to_goal``, ``success``, ``oracle_success``, ``spl``, ``ndtw``,
-``sdtw``, ``path_length``, ``collisions``); the definitions are those of ``spec/vlnce_conventions.md`` §4.2 (both
-stacks) and §4.3 / ``spec/etpr1_reference.md`` §8.2 (rewards). Unlike habitat's stateful per-env measures these take
+``sdtw``, ``path_length``, ``collisions``); the definitions are those of ``docs/conventions.md`` §4.2 (both
+stacks) and §4.3 / ``docs/reference.md`` §8.2 (rewards). Unlike habitat's stateful per-env measures these take
 whole padded episodes at once:
 
 * ``path``   ``[B, T, 3]`` recorded agent positions (Habitat frame, start first), valid up to ``lengths [B]``;
@@ -12,7 +12,7 @@ whole padded episodes at once:
   under-estimates the geodesic, so NE is smaller and SR/OSR larger than the benchmark's).
 
 Padding values beyond the lengths are never read. Results are ``[B]`` tensors in ``path``'s floating dtype
-(computed in float64). Two conventions are parameters (spec §7):
+(computed in float64). Two conventions are parameters (docs/conventions.md §7):
 
 * success threshold comparison ``compare``: ``"le"`` (``d ≤ 3.0``, ETPNav/ETP-R1, the default since we reproduce
   ETP-R1) or ``"lt"`` (``d < 3.0``, Habitat, which also requires STOP: pass ``called_stop``);
@@ -57,10 +57,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-SUCCESS_DISTANCE = 3.0  # m, evaluation success radius and nDTW threshold (spec §4.2)
-REWARD_SUCCESS_DISTANCE = 1.5  # m, ETP-R1's GRPO reward success radius (reference quirk, etpr1_reference §8.2)
+SUCCESS_DISTANCE = 3.0  # m, evaluation success radius and nDTW threshold (docs/conventions.md §4.2)
+REWARD_SUCCESS_DISTANCE = 1.5  # m, ETP-R1's GRPO reward success radius (reference quirk, docs/reference.md §8.2)
 FORWARD_STEP_SIZE = 0.25  # m, one MOVE_FORWARD
-MAX_DIST = 30.0  # m, the planner's distance scale (spec §5.2); replaces a non-finite distance in the rewards
+MAX_DIST = 30.0  # m, the planner's distance scale (docs/conventions.md §5.2); replaces a non-finite distance in the rewards
 
 DTWMethod = Literal["fastdtw", "exact"]
 Compare = Literal["le", "lt"]
@@ -130,7 +130,7 @@ def euclidean_dist_to_goal(path: Tensor, goal: Tensor) -> Tensor:
 def path_length(path: Tensor, lengths: Tensor) -> Tensor:
     """Path length (PL / TL): ``PL = Σ_{t=1}^{T-1} ‖p_t − p_{t−1}‖₂``, 3-D Euclidean over the recorded path.
 
-    Habitat's ``PathLength`` docstring says "geodesic" but sums Euclidean steps, as ETP does (spec §4.2); a
+    Habitat's ``PathLength`` docstring says "geodesic" but sums Euclidean steps, as ETP does (docs/conventions.md §4.2); a
     teleport counts as one straight segment.
 
     Args:
@@ -209,7 +209,7 @@ def spl(success: Tensor, shortest_path_length: Tensor, path_length: Tensor) -> T
     Args:
         success: ``[B]`` 0/1.
         shortest_path_length: ``[B]`` L: the geodesic start→goal, ``d(p_0, G)`` (= ``dist_to_goal[:, 0]``;
-            Habitat recomputes it in-sim, it is *not* ``info.geodesic_distance``, spec §7.2).
+            Habitat recomputes it in-sim, it is *not* ``info.geodesic_distance``, docs/conventions.md §7, item 2).
         path_length: ``[B]`` PL from :func:`path_length`.
 
     Returns:
@@ -233,7 +233,7 @@ def gspl(
 ) -> Tensor:
     """SPL against the GT path length: ``gSPL = S · L_ref / max(L_ref, PL)``, ``L_ref = max(0.25·forward_steps, D₀)``.
 
-    The SPL term of ETP-R1's RxR reward (spec §4.3, etpr1_reference §8.2; the reference code has no metric named
+    The SPL term of ETP-R1's RxR reward (docs/conventions.md §4.3, docs/reference.md §8.2; the reference code has no metric named
     gSPL). ``forward_steps`` comes from the GT file, ``D₀ = dist_to_goal[:, 0]``.
 
     Returns:
@@ -252,7 +252,7 @@ def collisions(count: Tensor, lengths: Tensor, *, normalize: bool = False) -> Te
         lengths: ``[B]`` recorded positions (the denominator of the rate).
 
     Keyword Args:
-        normalize: False → count; True → count / lengths (ETPNav/ETP-R1, spec §4.2).
+        normalize: False → count; True → count / lengths (ETPNav/ETP-R1, docs/conventions.md §4.2).
 
     Returns:
         ``[B]`` floats.
@@ -272,7 +272,7 @@ def collisions(count: Tensor, lengths: Tensor, *, normalize: bool = False) -> Te
 def remove_consecutive_duplicates(path: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:
     """Drop positions equal (all coordinates, exactly) to the previous one, as VLN-CE's ``NDTW`` records them.
 
-    Turns add no point to the DTW path (spec §4.2, §6.1). Batched: a stable sort moves kept points first.
+    Turns add no point to the DTW path (docs/conventions.md §4.2, §6.1). Batched: a stable sort moves kept points first.
 
     Args:
         path: ``[B, T, 3]``; lengths ``[B]``.
@@ -343,7 +343,7 @@ def dtw_distance(
     radius: int = 1,
     dedup: bool = True,
 ) -> Tensor:
-    """DTW cost ``min_W Σ_{(i,j)∈W} ‖q_i − r_j‖₂`` over monotone warpings from (1,1) to (|Q|,|R|) (spec §4.2).
+    """DTW cost ``min_W Σ_{(i,j)∈W} ‖q_i − r_j‖₂`` over monotone warpings from (1,1) to (|Q|,|R|) (docs/conventions.md §4.2).
 
     Args:
         path: ``[B, T, 3]`` predicted positions Q; lengths ``[B]``.
@@ -422,7 +422,7 @@ def episode_metrics(
     ndtw_threshold: float = SUCCESS_DISTANCE,
     dtw: DTWMethod = "fastdtw",
 ) -> dict[str, Tensor]:
-    """All evaluation metrics of a batch of finished episodes (spec §4.2), habitat names.
+    """All evaluation metrics of a batch of finished episodes (docs/conventions.md §4.2), habitat names.
 
     Args:
         path: ``[B, T, 3]`` recorded positions; lengths ``[B]``.
@@ -486,7 +486,7 @@ def episode_metrics(
 
 
 def aggregate(batches: Sequence[Mapping[str, Tensor]]) -> dict[str, float]:
-    """Unweighted mean over all episodes of several :func:`episode_metrics` results (spec §4.4).
+    """Unweighted mean over all episodes of several :func:`episode_metrics` results (docs/conventions.md §4.4).
 
     Every dict must have the same keys. Non-finite values (an unreachable goal's NE) propagate into the mean.
 
@@ -505,7 +505,7 @@ def aggregate(batches: Sequence[Mapping[str, Tensor]]) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# ETP-R1 RFT rewards (etpr1_reference §8.2)
+# ETP-R1 RFT rewards (docs/reference.md §8.2)
 
 
 def _distance_term(d: Tensor, dist_scale: float, dist_clip: tuple[float, float] | None) -> Tensor:
@@ -530,7 +530,7 @@ def r2r_reward(
     dist_clip: tuple[float, float] | None = None,
     nonfinite_distance: float = MAX_DIST,
 ) -> Tensor:
-    """ETP-R1's R2R trajectory reward: ``R = SPL + S + (1 − d/dist_scale)`` (etpr1_reference §8.2).
+    """ETP-R1's R2R trajectory reward: ``R = SPL + S + (1 − d/dist_scale)`` (docs/reference.md §8.2).
 
     ``d = D[-1]``, ``S = 1[d ≤ success_distance]``, ``SPL = S · D[0] / max(D[0], PL)``, PL Euclidean over the path.
 
@@ -572,7 +572,7 @@ def rxr_reward(
     dtw: DTWMethod = "fastdtw",
     nonfinite_distance: float = MAX_DIST,
 ) -> Tensor:
-    """ETP-R1's RxR trajectory reward: ``R = nDTW + SDTW + (1 − d/dist_scale) + SPL_gt`` (etpr1_reference §8.2).
+    """ETP-R1's RxR trajectory reward: ``R = nDTW + SDTW + (1 − d/dist_scale) + SPL_gt`` (docs/reference.md §8.2).
 
     ``nDTW = exp(−fastDTW(P, GT) / (|GT| · 3.0))`` against the GT ``locations``, ``SDTW = S · nDTW`` with S at
     ``success_distance`` (1.5 m), ``SPL_gt`` = :func:`gspl` (``L_ref = max(0.25·forward_steps, D[0])``).

@@ -1,6 +1,6 @@
 """Hydra entry point: ``python -m etp_rl.train stage=pretrain|sft|rft|eval [overrides]``.
 
-This file only dispatches ``stage=`` to ``etp_rl.stages.<name>.run(cfg)`` (STYLE §1.5). Each stage is one
+This file only dispatches ``stage=`` to ``etp_rl.stages.<name>.run(cfg)``. Each stage is one
 readable function in its own module.
 """
 

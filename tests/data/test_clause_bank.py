@@ -19,7 +19,7 @@ from etp_rl.data.speakers.r2r_words import words
 from etp_rl.paths import data_root
 
 R2R = data_root() / "r2r"
-needs_data = pytest.mark.skipif(not (R2R / "R2R_train.json").exists(), reason="no ../shared/data/r2r")
+needs_data = pytest.mark.skipif(not (R2R / "R2R_train.json").exists(), reason="no R2R data folder (<data root>/r2r, docs/data.md)")
 
 
 def test_split_clauses():

@@ -89,7 +89,7 @@ def test_surface_words():
     assert "kitchen island" not in object_words("kitchen island", one_word=True)
 
 
-@pytest.mark.skipif(not (data_root() / "r2r" / "R2R_train.json").exists(), reason="no ../shared/data/r2r")
+@pytest.mark.skipif(not (data_root() / "r2r" / "R2R_train.json").exists(), reason="no R2R data folder (<data root>/r2r, docs/data.md)")
 def test_never_copies_an_r2r_instruction():
     data = [t for s in ("train", "val_seen", "val_unseen", "test")
             for e in json.loads((data_root() / "r2r" / f"R2R_{s}.json").read_text()) for t in e["instructions"]]

@@ -24,7 +24,7 @@ from etp_rl.paths import data_root
 ROOT = data_root()
 pytestmark = pytest.mark.skipif(
     not (ROOT / "r2r" / "R2R_val_unseen.json").is_file(),
-    reason=f"real R2R data absent under {ROOT}; see README 'Real data: R2R on MP3D graphs' and run "
+    reason=f"real R2R data absent under {ROOT}; see docs/data.md §1 and run "
     "`python -m etp_rl.data.verify`",
 )
 
@@ -41,7 +41,7 @@ def val_unseen_ce():
 
 def test_discrete_counts_and_ids(val_unseen):
     eps, rep = val_unseen
-    # data/README.md: val_unseen 783 paths, 2349 instructions, 11 scans
+    # docs/data.md: val_unseen 783 paths, 2349 instructions, 11 scans
     assert len(eps) == 2349 and rep.n_skipped == 0
     assert len({e.trajectory_id for e in eps}) == 783 and len({e.scan for e in eps}) == 11
     assert len({e.episode_id for e in eps}) == len(eps)
@@ -66,13 +66,13 @@ def test_tokeniser_is_bert_base_uncased():
 
 def test_ce_mapping_matches_r2r_paths(val_unseen_ce):
     eps, rep = val_unseen_ce
-    # data/README.md: 1839 val_unseen episodes, 613 trajectories
+    # docs/data.md: 1839 val_unseen episodes, 613 trajectories
     assert len(eps) == 1839 and rep.n_skipped == 0
     assert len({e.trajectory_id for e in eps}) == 613
     s = rep.summary()
-    assert s["start_match"] > 0.98 and s["path_match"] > 0.97  # navmesh-snapped starts sometimes move (README)
+    assert s["start_match"] > 0.98 and s["path_match"] > 0.97  # navmesh-snapped starts sometimes move (docs/data.md §4)
     assert s["point_err"]["p50"] < 0.01 and s["point_err"]["max"] < 2.0
-    assert 0.0 < s["point_dy"]["p50"] < 0.3  # R2R-CE y sits ~0.1 m above camera z - height (README)
+    assert 0.0 < s["point_dy"]["p50"] < 0.3  # R2R-CE y sits ~0.1 m above camera z - height (docs/data.md §4)
     for e in eps[:20]:
         assert e.ce_geodesic is not None and e.ce_geodesic > 0
 
@@ -85,7 +85,7 @@ def test_ce_yaw_from_quaternion():
     raw = json.loads((ROOT / "r2r" / "R2R_val_seen.json").read_text())
     heading = {p["path_id"]: p["heading"] for p in raw}
     diff = [abs(math.remainder(e.start_yaw - (2 * math.pi - heading[e.trajectory_id]), 2 * math.pi)) for e in eps]
-    assert max(diff) <= math.radians(15) + 1e-6  # README: within ±15° of 2π − heading (quantised)
+    assert max(diff) <= math.radians(15) + 1e-6  # docs/data.md §4: within ±15° of 2π − heading (quantised)
 
 
 def test_graph_geodesic_vs_ce_geodesic(val_unseen_ce):

@@ -1,4 +1,4 @@
-"""Every real R2R-CE and discrete R2R split loads with the counts of ``data/README.md``.
+"""Every real R2R-CE and discrete R2R split loads with the counts of ``docs/data.md``.
 
 Skipped (with the reason) where the data folder is absent. Each split is loaded once per module.
 """
@@ -30,12 +30,12 @@ pytestmark = [
     pytest.mark.skipif(
         not (R2R_CE / R2R_CE_DIRNAME).is_dir() or not R2R.is_dir(),
         reason=f"real data absent: need {R2R_CE}/{R2R_CE_DIRNAME} and {R2R} (set $ETP_RL_DATA_ROOT; "
-        "see data/README.md for the sources)",
+        "see docs/data.md for the sources)",
     ),
 ]
 SPLITS = ("train", "val_seen", "val_unseen", "test")
 
-# data/README.md "Counts": episodes, trajectories, scenes, GT entries (None = file absent)
+# docs/data.md "Counts": episodes, trajectories, scenes, GT entries (None = file absent)
 R2R_CE_COUNTS = {
     "train": (10819, 3603, 61, None),
     "val_seen": (778, 259, 53, 778),

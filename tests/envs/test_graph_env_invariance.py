@@ -26,7 +26,7 @@ from etp_rl.paths import data_root
 
 pytestmark = pytest.mark.skipif(
     not (data_root() / "r2r_ce" / "R2R_VLNCE_v1-3_preprocessed" / "val_unseen" / "val_unseen_gt.json.gz").is_file(),
-    reason=f"real R2R-CE / MP3D data absent under {data_root()}; see README 'Real data: R2R on MP3D graphs'",
+    reason=f"real R2R-CE / MP3D data absent under {data_root()}; see docs/data.md §1",
 )
 
 sys.path.insert(0, str(Path(__file__).parent))

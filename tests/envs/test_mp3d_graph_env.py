@@ -14,7 +14,7 @@ from etp_rl.paths import data_root
 ROOT = data_root()
 pytestmark = pytest.mark.skipif(
     not (ROOT / "r2r_ce" / "R2R_VLNCE_v1-3_preprocessed" / "val_unseen" / "val_unseen_gt.json.gz").is_file(),
-    reason=f"real R2R-CE / MP3D data absent under {ROOT}; see README 'Real data: R2R on MP3D graphs'",
+    reason=f"real R2R-CE / MP3D data absent under {ROOT}; see docs/data.md §1",
 )
 N = 16
 

@@ -36,9 +36,9 @@ def test_param_counts(name):
         assert (cfg.hidden_size, cfg.num_text_layers, cfg.num_pano_layers, cfg.num_dpft_layers, cfg.num_heads) == (
             768, 12, 2, 4, 12)
         assert abs(nav / 1e6 - 204.6) < 0.05  # issue anchor (bert vocab, reference CLIP-512 / depth-128 inputs)
-        assert abs(counts["dpft"] / 1e6 - 75.7) < 0.1  # spec §8.3: the 4 DPFT layers ≈ 75M
+        assert abs(counts["dpft"] / 1e6 - 75.7) < 0.1  # docs/reference.md §8.3: the 4 DPFT layers ≈ 75M
         trainable = counts["dpft"] + counts["refine"] + counts["sap_head"]
-        assert 80 < trainable / 1e6 < 82  # spec §8.3: ≈ 81M trainable in RFT
+        assert 80 < trainable / 1e6 < 82  # docs/reference.md §8.3: ≈ 81M trainable in RFT
     if name == "base":
         assert (cfg.hidden_size, cfg.num_text_layers) == (384, 6)  # all-MiniLM-L6-v2 shape
 

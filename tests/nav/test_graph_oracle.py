@@ -17,7 +17,7 @@ from etp_rl.sim.mp3d import MP3DGraphSim
 ROOT = data_root()
 pytestmark = pytest.mark.skipif(
     not (ROOT / "mp3d" / "connectivity" / "scans.txt").is_file(),
-    reason=f"real MP3D graphs absent under {ROOT}; see README 'Real data: R2R on MP3D graphs'",
+    reason=f"real MP3D graphs absent under {ROOT}; see docs/data.md §1",
 )
 SCAN = "2azQ1b91cZZ"
 

@@ -20,7 +20,7 @@ ROOT = data_root()
 pytestmark = pytest.mark.skipif(
     not (ROOT / "mp3d" / "connectivity" / "scans.txt").is_file(),
     reason=f"real MP3D graphs absent under {ROOT}; put them there or set $ETP_RL_DATA_ROOT "
-    "(README 'Real data: R2R on MP3D graphs'; `python -m etp_rl.data.verify` lists what is missing)",
+    "(docs/data.md §1; `python -m etp_rl.data.verify` lists what is missing)",
 )
 VAL = ["2azQ1b91cZZ", "8194nk5LbLH", "zsNo4HB9uLZ"]
 
@@ -31,7 +31,7 @@ def sim() -> MP3DGraphSim:
 
 
 def test_split_statistics_match_the_data_readme():
-    # data/README.md: val 11 scans, 952 included viewpoints, 1858 edges with both ends included
+    # docs/data.md: val 11 scans, 952 included viewpoints, 1858 edges with both ends included
     scans = scene_split("val_unseen")
     gs = [load_scan_graph(s) for s in scans]
     assert len(scans) == 11
@@ -40,7 +40,7 @@ def test_split_statistics_match_the_data_readme():
 
 
 def test_pose_conversion_known_example():
-    # data/README.md example: zsNo4HB9uLZ viewpoint 61c98135..., pose t = (15.069, 4.485, 1.540) -> (x, z, -y)
+    # docs/data.md example: zsNo4HB9uLZ viewpoint 61c98135..., pose t = (15.069, 4.485, 1.540) -> (x, z, -y)
     g = load_scan_graph("zsNo4HB9uLZ")
     i = next(k for k, v in enumerate(g.ids) if v.startswith("61c98135"))
     np.testing.assert_allclose(g.cam_pos[i], [15.069, 1.540, -4.485], atol=2e-3)

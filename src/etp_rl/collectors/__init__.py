@@ -1,4 +1,4 @@
-"""collectors layer (see DESIGN §2)."""
+"""collectors layer (see docs/architecture.md §2)."""
 
 from __future__ import annotations
 

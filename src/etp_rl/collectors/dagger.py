@@ -2,7 +2,7 @@
 
 Works with any env that writes an ``expert_action`` observation. At each step the executed action is the
 expert's with probability ``beta`` and the actor's sample otherwise (the reference samples at T = 1,
-spec etpr1_reference §7). ``beta`` is a registered buffer, so it travels with weight sync to worker processes.
+docs/reference.md §7). ``beta`` is a registered buffer, so it travels with weight sync to worker processes.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def teacher_ratio(
     """Expert probability p = initial^(floor(iteration / decay_interval) + 1), cut to 0 once p <= floor, then
     raised to at least ``minimum``.
 
-    Reference (spec §7): initial 0.75, decay_interval 2000 (R2R) / 5000 (RxR), floor 0.15, no minimum.
+    Reference (docs/reference.md §7): initial 0.75, decay_interval 2000 (R2R) / 5000 (RxR), floor 0.15, no minimum.
     ``floor=0`` disables the cut; ``minimum > 0`` keeps the teacher acting on that share of the steps for good.
     """
     if iteration < 0 or decay_interval <= 0:

@@ -1,7 +1,7 @@
 """Synchronised group rollouts for GRPO: G rollouts of the same start state per group, in one batch.
 
 Works with any batched TorchRL env whose ``B = num_groups * group_size`` slots can be reset so that
-the slots of one group start alike (spec torchrl_0.15_notes §5, pattern 2 "synchronised groups"):
+the slots of one group start alike (synchronised groups: one reset and one ``env.rollout`` per batch, no collector):
 
 - ``reset_mode="episode_ids"``: an ``EnvBase`` that takes per-slot episode ids at reset,
   ``env.reset(episode_ids=ids)`` (e.g. TopoNavEnv's group mode); slot ``i`` gets group ``i // G``.

@@ -1,4 +1,4 @@
-# Root config. Groups mirror code layers (STYLE §6). Typed schemas live in etp_rl.config.
+# Root config. Groups mirror code layers. Typed schemas live in etp_rl.config.
 defaults:
   - stage: pipeline
   - env: house

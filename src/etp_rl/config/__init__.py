@@ -1,4 +1,4 @@
-"""Typed Hydra schemas, one per config group (STYLE §6); the YAML files in ``conf/`` select and override."""
+"""Typed Hydra schemas, one per config group; the YAML files in ``conf/`` select and override."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Evaluation settings (spec etpr1_reference §9)."""
+"""Evaluation settings (docs/reference.md §9)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Stage 1: offline joint pretraining (SAP + MLM), spec etpr1_reference §6."""
+"""Stage 1: offline joint pretraining (SAP + MLM), docs/reference.md §6."""
 
 from __future__ import annotations
 

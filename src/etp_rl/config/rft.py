@@ -1,4 +1,4 @@
-"""Stage 3: online GRPO RFT, spec etpr1_reference §8. Reference values are the defaults."""
+"""Stage 3: online GRPO RFT, docs/reference.md §8. Reference values are the defaults."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ class GRPOLossConfig:
     kl_estimator: str = "k3_taken"
     """k3_taken (reference: k3 at the taken action) | exact (full categorical KL over legal actions)."""
     aggregation: str = "step_mean"
-    """step_mean | trajectory_mean | step_then_time (reference §8.3; rft/default.yaml and rft/reference.yaml
+    """step_mean | trajectory_mean | step_then_time (docs/reference.md §8.3; rft/default.yaml and rft/reference.yaml
     select it) | none."""
     entropy_coeff: float = 0.0
     samples_mc_entropy: int = 1

@@ -1,4 +1,4 @@
-"""Stage 2: online DAgger SFT, spec etpr1_reference §7."""
+"""Stage 2: online DAgger SFT, docs/reference.md §7."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""data layer (see DESIGN §2): typed episode records and the readers/writers of the benchmark files."""
+"""data layer (see docs/architecture.md §2): typed episode records and the readers/writers of the benchmark files."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Typed episode records shared by every world (R2R-CE / RxR-CE schema, spec/vlnce_conventions.md §1).
+"""Typed episode records shared by every world (R2R-CE / RxR-CE schema, docs/conventions.md §1).
 
 One definition serves the real R2R-CE files, the MP3D-graph world and the house world, so the house
 world's generated episodes are written in the same format and read by the same readers.
@@ -65,7 +65,7 @@ class VLNEpisode:
 
 @dataclass(frozen=True)
 class GTTrajectory:
-    """One ``*_gt.json.gz`` entry: shortest-path-follower actions and locations (spec §1.3)."""
+    """One ``*_gt.json.gz`` entry: shortest-path-follower actions and locations (docs/conventions.md §1.3)."""
 
     actions: tuple[int, ...]
     forward_steps: int

@@ -1,6 +1,6 @@
 """Matterport3D navigation graphs (``mp3d/connectivity/<scan>_connectivity.json``) in Habitat coordinates.
 
-Rules (spec/vlnce_conventions.md §2.2, data/README.md "Coordinate conventions"):
+Rules (docs/conventions.md §2.2, docs/data.md "Coordinate conventions"):
 
 * a node is a viewpoint with ``included`` true (isolated included viewpoints are kept, with no edges);
 * the camera centre is ``(pose[3], pose[7], pose[11])`` in MP3D (z up) and ``(x, z, -y)`` in Habitat (y up);
@@ -56,7 +56,7 @@ def list_scans(root: str | Path | None = None) -> list[str]:
 
 def scene_split(split: str, root: str | Path | None = None) -> list[str]:
     """Scans of an R2R split: train and val_seen use ``scenes_train.txt``, val_unseen ``scenes_val.txt``,
-    test ``scenes_test.txt`` (spec §2.4)."""
+    test ``scenes_test.txt`` (docs/conventions.md §2.4)."""
     name = {"train": "train", "val_seen": "train", "val_unseen": "val", "val": "val", "test": "test"}.get(split)
     if name is None:
         raise ValueError(f"unknown split {split!r}; expected train, val_seen, val_unseen or test")

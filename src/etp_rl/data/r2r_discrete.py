@@ -1,6 +1,6 @@
 """Discrete R2R (Matterport3DSimulator format) reader and writer: ``R2R_{split}.json``.
 
-A JSON list with one entry per path (``data/README.md`` "Formats"): ``path_id`` int, ``scan`` str, ``path`` list of
+A JSON list with one entry per path (``docs/data.md`` "Formats"): ``path_id`` int, ``scan`` str, ``path`` list of
 viewpoint ids, ``heading`` float (radians, clockwise from +y in MP3D), ``distance`` float metres (absent in
 test), ``instructions`` list of str. Any other key (e.g. ``instr_encodings`` in the encoded variants) is kept in
 ``R2RPath.extra``. The reader validates everything and returns all paths or raises

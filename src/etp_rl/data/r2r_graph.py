@@ -263,7 +263,7 @@ def r2r_graph_episodes(
 
 
 def yaw_from_quaternion(q: list[float] | tuple[float, ...]) -> float:
-    """Habitat yaw of a yaw-only ``[x, y, z, w]`` quaternion: 2·atan2(q_y, q_w) mod 2π (spec §0)."""
+    """Habitat yaw of a yaw-only ``[x, y, z, w]`` quaternion: 2·atan2(q_y, q_w) mod 2π (docs/conventions.md §0)."""
     return float((2 * math.atan2(q[1], q[3])) % (2 * math.pi))
 
 

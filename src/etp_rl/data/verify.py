@@ -139,7 +139,7 @@ def format_report(rep: VerifyReport) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m etp_rl.data.verify", description=__doc__.split("\n")[0])
-    p.add_argument("--root", type=Path, default=None, help=f"data root (default ${DATA_ROOT_ENV} or ../shared/data)")
+    p.add_argument("--root", type=Path, default=None, help=f"data root (default ${DATA_ROOT_ENV} or the checkout's sibling shared/data folder, see etp_rl.paths)")
     p.add_argument("--manifest", type=Path, default=None, help="manifest JSON (default: the packaged one)")
     p.add_argument("--quick", action="store_true", help="compare file sizes only, no sha256")
     p.add_argument("--group", action="append", default=None, help="check only this group (repeatable)")

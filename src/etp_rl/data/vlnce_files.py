@@ -1,6 +1,6 @@
 """Readers and writers for R2R-CE / RxR-CE episode files and ``*_gt.json.gz`` files.
 
-Schema: ``spec/vlnce_conventions.md`` §1.2 (episodes), §1.3 (ground truth), §1.6 (RxR-CE). Files are gzip JSON
+Schema: ``docs/conventions.md`` §1.2 (episodes), §1.3 (ground truth), §1.6 (RxR-CE). Files are gzip JSON
 (a plain ``.json`` name is read and written uncompressed). Every reader validates the whole file and either
 returns every record or raises :class:`EpisodeFormatError` naming the file, the episode id and the field; nothing
 is half-loaded. Writers validate what they write with the same rules, so ``load(save(x)) == x`` exactly.
@@ -56,7 +56,7 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Benchmark split names (spec §1.4, §1.6). The house world uses train / val_seen / val_unseen / test.
+#: Benchmark split names (docs/conventions.md §1.4, §1.6). The house world uses train / val_seen / val_unseen / test.
 KNOWN_SPLITS: dict[str, tuple[str, ...]] = {
     "r2r_ce": ("train", "val_seen", "val_unseen", "test", "joint_train_envdrop"),
     "rxr_ce": ("train", "val_seen", "val_unseen", "test_challenge"),
@@ -512,7 +512,7 @@ def _parse_gt(raw: Any, path: Path | None, check_invariants: bool) -> dict[str, 
 
 
 def load_gt(path: str | Path, *, check_invariants: bool = True) -> dict[str, GTTrajectory]:
-    """Read and validate a ``{split}_gt.json.gz`` file: ``str(episode_id)`` → :class:`GTTrajectory` (spec §1.3).
+    """Read and validate a ``{split}_gt.json.gz`` file: ``str(episode_id)`` → :class:`GTTrajectory` (docs/conventions.md §1.3).
 
     Keyword Args:
         check_invariants: also require ``forward_steps == actions.count(1)`` and
@@ -566,10 +566,10 @@ def load_split(
         split: e.g. ``"val_unseen"``.
 
     Keyword Args:
-        role: RxR-CE role (``"guide"`` / ``"follower"``): reads ``{split}_{role}.json.gz`` (spec §1.6).
+        role: RxR-CE role (``"guide"`` / ``"follower"``): reads ``{split}_{role}.json.gz`` (docs/conventions.md §1.6).
         dataset_dir: the dataset folder name, default ``R2R_VLNCE_v1-3_preprocessed``.
         check_gt_coverage: where a GT file exists, require its keys to equal the episode ids (ETP builds its eval
-            set from the GT keys, spec §1.3).
+            set from the GT keys, docs/conventions.md §1.3).
         require_goals: see :func:`load_episodes` (default: goals required outside :data:`GOALLESS_SPLITS`).
 
     Returns:

@@ -1,4 +1,4 @@
-"""envs layer (see DESIGN §2): ``TopoNavEnv``, its episode scheduling and the ``make_env`` factory."""
+"""envs layer (see docs/architecture.md §2): ``TopoNavEnv``, its episode scheduling and the ``make_env`` factory."""
 
 from __future__ import annotations
 

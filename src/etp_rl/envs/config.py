@@ -1,4 +1,4 @@
-"""Typed schema of the ``env`` config group (STYLE §6): field names = ``TopoNavEnv`` / component kwargs."""
+"""Typed schema of the ``env`` config group: field names = ``TopoNavEnv`` / component kwargs."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ __all__ = ["EnvConfig", "SimConfig", "PerceptionConfig", "WaypointConfig", "Expe
 
 @dataclass
 class SimConfig:
-    """``SimSettings`` fields (defaults: R2R-CE, spec vlnce_conventions §3)."""
+    """``SimSettings`` fields (defaults: R2R-CE, docs/conventions.md §3)."""
 
     forward_step_m: float = 0.25
     turn_angle_deg: float = 15.0

@@ -1,4 +1,4 @@
-"""The observation contract between ``TopoNavEnv`` and the planner (DESIGN §4).
+"""The observation contract between ``TopoNavEnv`` and the planner (docs/architecture.md §4.7).
 
 Every step's observation is self-contained (Markov): it carries the whole current topological graph, so a
 step can be re-scored later by a loss without the rest of its trajectory. Keys are written here once; the
@@ -86,7 +86,7 @@ class ObsDims:
 def view_angle_features(num_views: int = NUM_VIEWS) -> torch.Tensor:
     """[12, 4] angle features of the panorama views: view k is 30k deg counter-clockwise of the agent.
 
-    Encoded as in the reference (spec etpr1_reference §1): heading (1 - k/12)·2π, i.e. clockwise from the agent
+    Encoded as in the reference (docs/reference.md §1): heading (1 - k/12)·2π, i.e. clockwise from the agent
     heading, elevation 0: ``[sin h, cos h, sin 0, cos 0]``.
     """
     k = torch.arange(num_views, dtype=torch.float32)

@@ -23,7 +23,7 @@ Tokenizer = Callable[[list[str], int], tuple[torch.Tensor, torch.Tensor]]
 
 
 def yaw_from_quaternion(q: Sequence[float]) -> float:
-    """Yaw of a yaw-only Habitat quaternion [x, y, z, w]: 2·atan2(q_y, q_w) mod 2π (vlnce_conventions §0)."""
+    """Yaw of a yaw-only Habitat quaternion [x, y, z, w]: 2·atan2(q_y, q_w) mod 2π (docs/conventions.md §0)."""
     return (2.0 * math.atan2(q[1], q[3])) % (2 * math.pi)
 
 

@@ -1,6 +1,6 @@
 """``make_env(cfg)``: build a ``TopoNavEnv`` from the ``env`` config group.
 
-Worlds are picked from one dict (STYLE §1.3), ``WORLDS[cfg.name]``, a :class:`~etp_rl.envs.world.WorldSpec`: it
+Worlds are picked from one dict, ``WORLDS[cfg.name]``, a :class:`~etp_rl.envs.world.WorldSpec`: it
 reads the split, :func:`~etp_rl.envs.selection.select_episodes` picks the episodes to play (the same rule for
 every world), and the spec builds the simulator and parts for them. ``sim=`` / ``episodes=`` arguments replace
 the world's (tests, custom worlds).

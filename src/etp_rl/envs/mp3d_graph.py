@@ -1,4 +1,4 @@
-"""``TopoNavEnv`` on the real Matterport3D graphs with real R2R instructions (DESIGN §3.2).
+"""``TopoNavEnv`` on the real Matterport3D graphs with real R2R instructions (docs/architecture.md §3.2).
 
 Pieces: ``MP3DGraphSim`` (agents on viewpoints), ``GraphViewFeaturizer`` (blind geometric features, or an HDF5
 feature file), ``GraphOracleWaypoints`` (true neighbours as candidates) and ``GraphController`` (moves walk

@@ -1,7 +1,7 @@
 """Episode scheduling for TopoNavEnv: which dataset episode each slot plays at each reset.
 
 TorchRL collectors and ``rollout`` auto-reset with only ``"_reset"`` (reset kwargs are stripped), so the env
-picks episodes itself (spec torchrl_0.15_notes §3, pitfall 2).
+picks episodes itself (docs/architecture.md §4.6).
 
 * ``mode="sequential"`` (evaluation): worker w of W plays dataset indices w, w+W, w+2W, ... in order, each
   exactly once across all workers; afterwards ``next_episodes`` returns −1 (the env marks such slots idle).

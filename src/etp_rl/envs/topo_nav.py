@@ -1,4 +1,4 @@
-"""``TopoNavEnv``: the topological VLN-CE environment as a batched TorchRL ``EnvBase`` (DESIGN §4).
+"""``TopoNavEnv``: the topological VLN-CE environment as a batched TorchRL ``EnvBase`` (docs/architecture.md §4.6).
 
 Description
     B agents (``batch_size=[B]``), each in its own episode. One step = one high-level decision: STOP or go to
@@ -11,7 +11,7 @@ Action space
     ``1 + Nv + g`` = ghost slot g. Only entries with ``action_mask`` True are legal; ``step`` raises
     ``ValueError`` naming the row on an illegal action (never a silent fix). With ``stop_rule="best_stop_node"``
     the action also carries ``stop_score`` [B] float (the policy's STOP probability at this step); on STOP the
-    agent returns to the visited node with the highest saved score and stops there (reference rule, spec §3).
+    agent returns to the visited node with the highest saved score and stops there (reference rule, docs/reference.md §3).
 
 Observation space (all ``[B, ...]``; ``dims = ObsDims``; Fr/Fd = featuriser sizes)
 

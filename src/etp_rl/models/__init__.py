@@ -1,4 +1,4 @@
-"""models layer (see DESIGN §2, §5): the ETP-R1 planner, its precision wrapper (bf16, text cache) and its TorchRL
+"""models layer (see docs/architecture.md §2, §5): the ETP-R1 planner, its precision wrapper (bf16, text cache) and its TorchRL
 policy wrappers."""
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ __all__ = ["PlannerConfig"]
 
 @dataclass
 class PlannerConfig:
-    """Sizes and switches of ``ETPPlanner`` (DESIGN §5; reference values in spec etpr1_reference §5)."""
+    """Sizes and switches of ``ETPPlanner`` (docs/architecture.md §5; reference values in docs/reference.md §5)."""
 
     name: str = "tiny"
     """Config name (``tiny`` / ``base`` / ``paper``), for logging only."""
@@ -59,9 +59,9 @@ class PlannerConfig:
     tokenizer: str = "minilm"
     """Tokenizer source: ``"minilm"`` (bert-base-uncased vocab shipped with MiniLM) or a local HF folder."""
     dropout_in_sampling: bool = True
-    """Dropout active while sampling actions (grad disabled, i.e. collection). Reference: true (spec §8.1)."""
+    """Dropout active while sampling actions (grad disabled, i.e. collection). Reference: true (docs/reference.md §8.1)."""
     dropout_in_frozen: bool = True
-    """Dropout active inside frozen parts when the planner is in train mode. Reference: true (spec §8.3)."""
+    """Dropout active inside frozen parts when the planner is in train mode. Reference: true (docs/reference.md §8.3)."""
     text_cache: bool = True
     """Reuse text embeddings across steps of an episode when gradients are off (collection). This and the three
     precision switches below are read by ``models.precision.PrecisionPlanner`` (the stages wrap the planner in

@@ -1,4 +1,4 @@
-"""Graph input embedding and the DPFT cross-modal encoder (spec etpr1_reference §5.3-5.4).
+"""Graph input embedding and the DPFT cross-modal encoder (docs/reference.md §5.3-5.4).
 
 DPFT layer (``GraphLXRTXLayer`` with the text stream updated too; unshared weights):
   V1 = LN(V + Drop(Dense(MHA(q=V, kv=T))))   T1 = LN(T + Drop(Dense(MHA(q=T, kv=V))))   (both from the inputs)

@@ -1,4 +1,4 @@
-"""Text-guided graph refinement, the SAP head and the tied MLM head (spec etpr1_reference §5.5)."""
+"""Text-guided graph refinement, the SAP head and the tied MLM head (docs/reference.md §5.5)."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Row-wise layers (linear, LN, FFN, dropout) run on the *packed* real rows ``[T,..
 padded ``[B,heads,L,d]`` layout. Length buckets for the SDPA (one call per group of similar lengths, each padded
 to its own longest) were measured and dropped: with page faults out of the way (``keep_freed_cpu_memory``), base
 B=32 forward 1.5-2 % faster, forward+backward 3-5 % slower (the per-bucket gathers and their backward cost more
-than the padded attention they save); see benchmarks/README "Planner".
+than the padded attention they save); see benchmarks/README.md §7f.
 """
 
 from __future__ import annotations

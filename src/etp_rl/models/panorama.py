@@ -1,4 +1,4 @@
-"""Panorama encoder: the 12 view tokens of each visited node -> contextual view tokens (spec §5.2).
+"""Panorama encoder: the 12 view tokens of each visited node -> contextual view tokens (docs/reference.md §5.2).
 
 Per view token: LN(W_rgb rgb) + LN(W_dep depth) + LN(W_ang angle) + NavType(candidate flag) + TokenType(1)
 (the type table is shared with the text embeddings, as in the reference), then LN + dropout, then

@@ -1,4 +1,4 @@
-"""``ETPPlanner``: ETP-R1's navigation network over the observation contract (DESIGN §5, spec §5).
+"""``ETPPlanner``: ETP-R1's navigation network over the observation contract (docs/architecture.md §5, docs/reference.md §5).
 
 Flow for a batch of observations (any batch shape; flattened to [B] inside):
 
@@ -121,7 +121,7 @@ class ETPPlanner(nn.Module):
 
     # ------------------------------------------------------------------ modes
     def train(self, mode: bool = True) -> ETPPlanner:
-        """Like ``nn.Module.train``; frozen parts stay in eval unless ``dropout_in_frozen`` (spec §8.3)."""
+        """Like ``nn.Module.train``; frozen parts stay in eval unless ``dropout_in_frozen`` (docs/reference.md §8.3)."""
         super().train(mode)
         if mode and not self.dropout_in_frozen:
             for part in self.frozen_parts:
@@ -233,7 +233,7 @@ class ETPPlanner(nn.Module):
     def mlm_logits(self, input_ids_masked: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
                    obs: TensorDictBase | None = None, positions: torch.Tensor | None = None) -> torch.Tensor:
         """MLM logits for pretraining, from the DPFT text stream when a graph ``obs`` [B] is given (reference,
-        spec §6), else from the text encoder.
+        docs/reference.md §6), else from the text encoder.
 
         ``positions`` [B,L] bool selects the predicted tokens -> [P, vocab]; without it -> [B, L', vocab] over
         the batch's trimmed length L'.

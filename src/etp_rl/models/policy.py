@@ -4,7 +4,7 @@ Keys: the actor reads the contract's observation keys (``etp_rl.envs.contract``)
 (temperature applied, ``-inf`` on illegal actions), ``action`` [*] int64 (node index, 0 = STOP) and
 ``action_log_prob`` [*] (torchrl 0.15's default name for ``return_log_prob=True``).
 
-Dropout switches (spec etpr1_reference §8.1/§8.3, the paper's ablations):
+Dropout switches (docs/reference.md §8.1/§8.3, the paper's ablations):
 
 - ``dropout_in_sampling``: when the planner is in train mode and a call is a *sampling* call (grad disabled and
   exploration type RANDOM or unset, i.e. inside a collector), dropout stays on if True (reference) and the
@@ -44,7 +44,7 @@ __all__ = ["LOGITS_KEY", "RFT_TRAINABLE", "PlannerPolicy", "freeze", "make_actor
 
 LOGITS_KEY = "logits"
 RFT_TRAINABLE = ("dpft", "refine", "sap_head")
-"""The reference's RFT trainable set (spec §8.3): DPFT (+ graph embeddings, sprel), refinement, SAP head."""
+"""The reference's RFT trainable set (docs/reference.md §8.3): DPFT (+ graph embeddings, sprel), refinement, SAP head."""
 
 _IN_KEYS = [INPUT_IDS, ATTENTION_MASK, TASK_ID, RGB_FEATS, DEPTH_FEATS, VIEW_CAND, GHOST_OBS, POS_FTS, PAIR_DIST,
             STEP_IDS, NODE_MASK, ACTION_MASK]

@@ -1,6 +1,6 @@
 """BERT-style text encoder with a task embedding, its pretrained initialisation and the matching tokenizer.
 
-Embedding = word + position + token-type(0) + task (spec etpr1_reference §5.1), then LN and dropout, then
+Embedding = word + position + token-type(0) + task (docs/reference.md §5.1), then LN and dropout, then
 ``num_text_layers`` post-LN BERT layers. Positions start at 0 (BERT; the XLM-R reference started at 2). Task
 embedding row 0 is the "no task" row (zeros, never trained); in training the whole task embedding of a sample is
 zeroed with probability ``task_drop_prob``. With task id 0 the encoder is exactly a BERT encoder, so it can be

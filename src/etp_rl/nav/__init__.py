@@ -1,4 +1,4 @@
-"""nav layer (DESIGN §2): waypoint predictors, topological map, controller, expert."""
+"""nav layer (docs/architecture.md §2): waypoint predictors, topological map, controller, expert."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Low-level controller: executes a high-level move with the simulator's FORWARD/TURN actions (spec §4).
+"""Low-level controller: executes a high-level move with the simulator's FORWARD/TURN actions (docs/reference.md §4).
 
 ``single_step_control(target)``: turn toward the target (relative angle rounded to the turn unit; left when in
 (0°, 180°], else right), then ⌊d_xz / 0.25⌋ forward steps. ``go_to`` runs it over a list of targets per agent
@@ -26,7 +26,7 @@ __all__ = ["Controller", "PathRecorder", "LowLevelController", "turn_plan"]
 class PathRecorder:
     """Per-agent low-level positions ``path`` [B,T,3] with ``lengths`` [B], ``collided`` [B,T], ``collisions`` [B].
 
-    A position is appended only when it differs from the last one (spec §4). When a path is full the last slot
+    A position is appended only when it differs from the last one (docs/reference.md §4). When a path is full the last slot
     is overwritten (``overflowed`` counts it), so metrics still see the final position.
     ``collisions`` counts every collided low-level step, as Habitat's ``Collisions`` measure does (one per step
     with ``previous_step_collided``): a step that slides along a wall, and each of several blocked steps in a row,
@@ -190,7 +190,7 @@ class LowLevelController(Controller):
                 self._tryout(idx[j:j + 1], int(remaining[j]), generator)
 
     def _tryout(self, i: torch.Tensor, remaining: int, generator: torch.Generator | None) -> None:
-        """Tryout recovery for one agent ``i`` [1] with ``remaining`` forward steps (spec §4)."""
+        """Tryout recovery for one agent ``i`` [1] with ``remaining`` forward steps (docs/reference.md §4)."""
         unit = self.sim.settings.turn_angle_deg
         left_first = bool(torch.rand(1, generator=generator) < 0.5)
         offsets = [90, 60, 30, -30, -60, -90]

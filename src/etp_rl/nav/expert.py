@@ -1,4 +1,4 @@
-"""The expert (teacher) on the current topological map (spec etpr1_reference §7, vlnce_conventions §5.4).
+"""The expert (teacher) on the current topological map (docs/reference.md §7, docs/conventions.md §5.4).
 
 * geodesic agent→goal < ``stop_radius_m`` (1.5 m) → STOP (action 0);
 * no ghost → STOP (the env only allows STOP then; the reference labels −100 and force-stops);

@@ -32,7 +32,7 @@ class GraphCandidates(Candidates):
 
 
 class GraphOracleWaypoints:
-    """True neighbours as waypoint candidates (DESIGN §4), optionally noisy / thinned for training.
+    """True neighbours as waypoint candidates (docs/architecture.md §4.2), optionally noisy / thinned for training.
 
     Keyword Args:
         max_candidates: slots C; when an agent has more neighbours, the nearest C are kept. None = the largest

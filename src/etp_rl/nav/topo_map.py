@@ -1,4 +1,4 @@
-"""Batched topological map: visited nodes, ghost nodes, graph distances and planner features (spec §3).
+"""Batched topological map: visited nodes, ghost nodes, graph distances and planner features (docs/reference.md §3).
 
 All state is padded tensors over B maps: ``Nv`` visited slots (creation order) and ``Ng`` ghost slots. Per step:
 the current pose becomes a new visited node joined to its *front* node (the node the chosen ghost was
@@ -35,7 +35,7 @@ def _np(t: torch.Tensor, dtype) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy(), dtype=dtype)
 
 
-MAX_DIST = 30.0  # m, distance scale of pos_fts / pair_dist (spec §3)
+MAX_DIST = 30.0  # m, distance scale of pos_fts / pair_dist (docs/reference.md §3)
 MAX_STEP = 10.0  # hop scale of pos_fts
 INF = float("inf")
 
@@ -242,7 +242,7 @@ class TopoMap:
         yaw_t = torch.atan2(-delta[..., 0], -delta[..., 2])
         rel_ccw = torch.remainder(yaw_t - heading[:, None], 2 * math.pi)
         h = torch.where(dxz > 1e-6, torch.remainder(2 * math.pi - rel_ccw, 2 * math.pi), 0.0)  # clockwise
-        # deviation: true elevation from the y (up) axis; the reference's arcsin(dz/|d|) is a frame quirk (spec §3)
+        # deviation: true elevation from the y (up) axis; the reference's arcsin(dz/|d|) is a frame quirk (docs/reference.md §3)
         e = torch.where(dn > 1e-6, torch.asin((delta[..., 1] / dn.clamp_min(1e-6)).clamp(-1, 1)), 0.0)
         # pair distances [N,N] (visited-visited sp, visited-ghost vg, ghost-ghost gg; STOP row/col and padding 0)
         # and the current node's graph distance / path length to every node, in one kernel call

@@ -6,7 +6,7 @@ here round as the kernels do (``_numba_fma`` makes the kernels' norms torch's fu
 min keeps the first minimum, and the reservoir draws are one ``torch.rand`` per candidate slot (merged rows
 first, then new ghosts).
 
-Rules (spec §3), per candidate slot in order, batched over the maps:
+Rules (docs/reference.md §3), per candidate slot in order, batched over the maps:
 
 1. the candidate's view is flagged on its node;
 2. within ``radius`` of another visited node: an edge to the nearest one (weight = node distance, kept if

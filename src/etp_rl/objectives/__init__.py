@@ -1,4 +1,4 @@
-"""objectives layer (see DESIGN §2): generic losses; nothing here imports navigation code."""
+"""objectives layer (see docs/architecture.md §2): generic losses; nothing here imports navigation code."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""Behaviour cloning to the expert label at every visited step (DAgger SFT, spec etpr1_reference §7).
+"""Behaviour cloning to the expert label at every visited step (DAgger SFT, docs/reference.md §7).
 
-torchrl's ``BCLoss`` does not accept a discrete actor with integer expert labels (torchrl notes §8), so this is
+torchrl's ``BCLoss`` does not accept a discrete actor with integer expert labels, so this is
 a small ``LossModule``: ``loss_bc = -mean log pi(expert_action)`` over valid steps; labels < 0 (the reference's
 -100, "no ghost left") are ignored.
 """

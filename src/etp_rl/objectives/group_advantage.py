@@ -5,7 +5,7 @@ of the same start state: for G rollouts of one episode (a *group*) with returns 
 
     A_i = (R_i - mean_G(R)) / (std_G(R) + eps)        (scale_rewards="group", the reference)
 
-and every step of trajectory i gets A_i (spec etpr1_reference §8.3: population std, eps = 1e-8,
+and every step of trajectory i gets A_i (docs/reference.md §8.3: population std, eps = 1e-8,
 no per-step reward or discount). Nothing here is navigation-specific.
 
 Three entry points, one formula:

@@ -1,6 +1,6 @@
 """Stage-1 pretraining objectives: masked language modelling (MLM) and single-step action prediction (SAP).
 
-Follows the reference (spec etpr1_reference §6): MLM masks 15 % of the real, non-special tokens with the BERT
+Follows the reference (docs/reference.md §6): MLM masks 15 % of the real, non-special tokens with the BERT
 80/10/10 rule (80 % -> [MASK], 10 % -> a random token, 10 % unchanged); SAP is cross-entropy of the planner's
 masked action logits to the next ground-truth node (STOP at the end of the trajectory).
 """

@@ -1,4 +1,4 @@
-"""perception layer (DESIGN §2): frozen per-view encoders and the view-featuriser protocol."""
+"""perception layer (docs/architecture.md §2): frozen per-view encoders and the view-featuriser protocol."""
 
 from __future__ import annotations
 

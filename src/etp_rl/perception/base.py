@@ -1,4 +1,4 @@
-"""View-featuriser protocol: one frozen feature vector per panorama view (DESIGN §4).
+"""View-featuriser protocol: one frozen feature vector per panorama view (docs/architecture.md §4.1).
 
 A featuriser turns the 12-view panorama of K agents into ``rgb_feats [K,12,Fr]`` and ``depth_feats [K,12,Fd]``.
 Image backends (``HouseSim``) render the panorama once per env step and pass it in as ``views``; image-less

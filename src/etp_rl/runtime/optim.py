@@ -1,4 +1,4 @@
-"""AdamW with grouped weight decay and the reference's warm-up + decay schedules (spec §6–8)."""
+"""AdamW with grouped weight decay and the reference's warm-up + decay schedules (docs/reference.md §6–8)."""
 
 from __future__ import annotations
 

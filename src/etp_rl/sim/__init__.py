@@ -1,4 +1,4 @@
-"""sim layer (see DESIGN §2)."""
+"""sim layer (see docs/architecture.md §2)."""
 
 from __future__ import annotations
 

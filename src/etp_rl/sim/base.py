@@ -1,7 +1,7 @@
-"""The simulator contract (DESIGN §3): batched over B agents, knows nothing of graphs or language.
+"""The simulator contract (docs/architecture.md §3): batched over B agents, knows nothing of graphs or language.
 
 Coordinates are Habitat-style world coordinates: y up, yaw counter-clockwise about +y, yaw 0 faces -z,
-forward vector ``(-sin yaw, 0, -cos yaw)`` (spec/vlnce_conventions.md §0).
+forward vector ``(-sin yaw, 0, -cos yaw)`` (docs/conventions.md §0).
 
 Low-level action ids follow Habitat: 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT.
 """
@@ -22,7 +22,7 @@ NUM_VIEWS = 12  # panorama views at headings 0, 30, ..., 330 deg counter-clockwi
 
 @dataclass(frozen=True)
 class SimSettings:
-    """Agent and sensor settings; defaults are R2R-CE's (spec/vlnce_conventions.md §3)."""
+    """Agent and sensor settings; defaults are R2R-CE's (docs/conventions.md §3)."""
 
     forward_step_m: float = 0.25
     turn_angle_deg: float = 15.0  # 30 for RxR-CE settings

@@ -1,4 +1,4 @@
-"""stages layer (see DESIGN §2)."""
+"""stages layer (see docs/architecture.md §2)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Pieces every stage uses: the run folder, env/planner construction, planner weights, evaluation.
 
-Kept here (not in each stage) so each stage file reads top to bottom as one loop (STYLE §7).
+Kept here (not in each stage) so each stage file reads top to bottom as one loop.
 """
 
 from __future__ import annotations
@@ -204,7 +204,7 @@ def evaluate(
 
 
 def aggregate_rows(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-    """Unweighted mean over episodes of every metric (spec vlnce_conventions §4.4)."""
+    """Unweighted mean over episodes of every metric (docs/conventions.md §4.4)."""
     if not rows:
         return {k: float("nan") for k in METRIC_KEYS} | {"num_episodes": 0}
     out = {k: sum(r[k] for r in rows) / len(rows) for k in METRIC_KEYS}

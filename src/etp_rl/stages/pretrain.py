@@ -1,4 +1,4 @@
-"""``stage=pretrain``: offline joint pretraining with SAP and MLM (spec etpr1_reference §6).
+"""``stage=pretrain``: offline joint pretraining with SAP and MLM (docs/reference.md §6).
 
 Expert trajectories of the training split are rendered once through ``TopoNavEnv`` into self-contained
 step observations (``pretrain_data``). Each optimiser step draws a batch of partial trajectories (STOP target

@@ -2,7 +2,7 @@
 
 Each step is a self-contained observation (the contract of ``envs/contract.py``) with its SAP target: the next
 ground-truth node chosen by the expert (STOP at the end). ``sample_batch`` draws partial trajectories as the
-reference does (spec etpr1_reference §6): with probability ``stop_prob`` the whole trajectory (target STOP),
+reference does (docs/reference.md §6): with probability ``stop_prob`` the whole trajectory (target STOP),
 else a prefix ending at a uniformly chosen earlier step.
 """
 

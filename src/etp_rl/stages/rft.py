@@ -1,4 +1,4 @@
-"""``stage=rft``: online GRPO reinforcement fine-tuning (spec etpr1_reference §8).
+"""``stage=rft``: online GRPO reinforcement fine-tuning (docs/reference.md §8).
 
 One iteration: ``num_groups`` episodes from the RFT part of the training split (disjoint from SFT's 90 %),
 each played ``group_size`` times in one batch (TopoNavEnv group mode); group-normalised episode rewards become

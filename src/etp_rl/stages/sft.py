@@ -1,4 +1,4 @@
-"""``stage=sft``: online DAgger supervised fine-tuning (spec etpr1_reference §7).
+"""``stage=sft``: online DAgger supervised fine-tuning (docs/reference.md §7).
 
 One iteration = every env slot plays one fresh episode (the collector resets at each iteration), executing the
 expert's action with probability p = p0^(floor(it/interval)+1) (0 once <= floor) and the planner's sample

@@ -1,4 +1,4 @@
-# The embedded procedural house world (DESIGN §3.1), the default. Schema: etp_rl.envs.config.EnvConfig;
+# The embedded procedural house world (docs/architecture.md §3.1), the default. Schema: etp_rl.envs.config.EnvConfig;
 # every key is a TopoNavEnv / component argument of the same name.
 name: house
 world: house_default    # a folder under envs/ with its manifest and generated episode files

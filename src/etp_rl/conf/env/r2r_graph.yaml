@@ -1,5 +1,5 @@
-# Real R2R on the Matterport3D navigation graphs (DESIGN §3.2). Needs the data root ($ETP_RL_DATA_ROOT or
-# ../shared/data; check it with `python -m etp_rl.data.verify`). Blind by default: no images exist here.
+# Real R2R on the Matterport3D navigation graphs (docs/architecture.md §3.2). Needs the data root ($ETP_RL_DATA_ROOT or
+# the default of etp_rl.paths.data_root(); check it with `python -m etp_rl.data.verify`). Blind by default: no images exist here.
 name: r2r_graph
 split: train            # train | val_seen | val_unseen (test has no ground truth)
 max_steps: 15           # high-level step limit, R2R

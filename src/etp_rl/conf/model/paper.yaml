@@ -1,4 +1,4 @@
-# Paper-size planner (spec §5): 768-d, 12 text, 2 panorama, 4 DPFT layers, 12 heads (204.6M params
+# Paper-size planner (docs/reference.md §5): 768-d, 12 text, 2 panorama, 4 DPFT layers, 12 heads (204.6M params
 # without the MLM head, which navigation discards). Keys = PlannerConfig fields
 # (etp_rl/models/config.py documents each); make_planner(cfg.model) builds it.
 name: paper
@@ -23,8 +23,8 @@ layer_norm_eps: 1.0e-12
 pano_layer_norm_eps: 1.0e-12
 pretrained_text: null    # no 768-d BERT ships offline; give a local HF folder (bert-base-uncased layout) to init
 tokenizer: minilm        # bert-base-uncased vocab shipped with all-MiniLM-L6-v2
-dropout_in_sampling: true  # reference: dropout on while sampling rollouts (spec §8.1)
-dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (spec §8.3)
+dropout_in_sampling: true  # reference: dropout on while sampling rollouts (docs/reference.md §8.1)
+dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (docs/reference.md §8.3)
 text_cache: true           # reuse text embeddings across an episode's steps when grad is off
 text_packing: true         # text layers compute on real tokens only (false: padded, as the reference)
 autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)

@@ -1,4 +1,4 @@
-# Tiny planner for CPU tests and the default short job (DESIGN §5). Keys = PlannerConfig fields
+# Tiny planner for CPU tests and the default short job (docs/architecture.md §5). Keys = PlannerConfig fields
 # (etp_rl/models/config.py documents each); make_planner(cfg.model) builds it.
 name: tiny
 hidden_size: 64          # H: width of every stream (paper 768)
@@ -22,8 +22,8 @@ layer_norm_eps: 1.0e-12
 pano_layer_norm_eps: 1.0e-12
 pretrained_text: null    # null = random init; "minilm" or a local HF folder
 tokenizer: minilm        # bert-base-uncased vocab shipped with all-MiniLM-L6-v2
-dropout_in_sampling: true  # reference: dropout on while sampling rollouts (spec §8.1)
-dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (spec §8.3)
+dropout_in_sampling: true  # reference: dropout on while sampling rollouts (docs/reference.md §8.1)
+dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (docs/reference.md §8.3)
 text_cache: true           # reuse text embeddings across an episode's steps when grad is off
 text_packing: true         # text layers compute on real tokens only (false: padded, as the reference)
 autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)

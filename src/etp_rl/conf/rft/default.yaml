@@ -3,4 +3,4 @@ defaults:
   - base_rft
   - _self_
 loss:
-  aggregation: step_then_time   # the reference (spec etpr1_reference §8.3); the library default is step_mean
+  aggregation: step_then_time   # the reference (docs/reference.md §8.3); the library default is step_mean

@@ -1,4 +1,4 @@
-# Our improvements over the reference quirks (spec etpr1_reference, top table): named options, not defaults.
+# Our improvements over the reference quirks (docs/reference.md, "Quirks and the option for each"): named options, not defaults.
 defaults:
   - base_rft
   - _self_

@@ -1,5 +1,5 @@
-# Our changes to the reference DAgger (spec etpr1_reference §7), both measured
-# (benchmarks/README.md: "Training results on the house world", "A floor under the teacher ratio"):
+# Our changes to the reference DAgger (docs/reference.md §7), both measured
+# (benchmarks/README.md §1a and §2):
 # - student_action: argmax. The student's actions are the planner's argmax, so DAgger aggregates states of the
 #   policy that is deployed (greedy evaluation). The reference samples at T = 1; with a small planner those
 #   samples wander (house, seed 0: val_unseen SPL 0.262 vs 0.302 with argmax).

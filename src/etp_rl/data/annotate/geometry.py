@@ -1,6 +1,6 @@
 """Viewpoint headings and red-arrow geometry for the composite images (paper §III-A).
 
-Habitat convention (spec/vlnce_conventions.md §0): y up, yaw counter-clockwise about +y, yaw 0 faces -z,
+Habitat convention (docs/conventions.md §0): y up, yaw counter-clockwise about +y, yaw 0 faces -z,
 forward = ``(-sin yaw, 0, -cos yaw)``. So the yaw that faces a horizontal displacement ``(dx, dz)`` is
 ``atan2(-dx, -dz)``, and a *positive* relative yaw means the target is to the agent's LEFT.
 

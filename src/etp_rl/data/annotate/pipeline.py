@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-AUGMENTED_TASK_ID = 3  # DESIGN §4: 3 = augmented / LLM-annotated
+AUGMENTED_TASK_ID = 3  # docs/architecture.md §4.7: 3 = augmented / LLM-annotated
 RenderFn = Callable[[str, np.ndarray, np.ndarray], np.ndarray]
 
 

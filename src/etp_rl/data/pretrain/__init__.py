@@ -1,4 +1,4 @@
-"""Multi-source pretraining sets (DESIGN §6 stage 1): mixing by ratio with task ids, sharded memory-mapped files."""
+"""Multi-source pretraining sets (docs/architecture.md §6 stage 1): mixing by ratio with task ids, sharded memory-mapped files."""
 
 from __future__ import annotations
 

@@ -8,12 +8,12 @@ import numpy as np
 
 __all__ = ["PretrainRecord", "TASK_R2R", "TASK_RXR", "TASK_AUGMENTED"]
 
-TASK_R2R, TASK_RXR, TASK_AUGMENTED = 1, 2, 3  # DESIGN §4 ("instruction","task_id")
+TASK_R2R, TASK_RXR, TASK_AUGMENTED = 1, 2, 3  # docs/architecture.md §4.7 ("instruction","task_id")
 
 
 @dataclass(frozen=True)
 class PretrainRecord:
-    """A trajectory-instruction pair of the joint pretraining set (DESIGN §6, stage 1).
+    """A trajectory-instruction pair of the joint pretraining set (docs/architecture.md §6, stage 1).
 
     Attributes:
         traj_id: trajectory id (string form; several records may share it, e.g. six annotations).

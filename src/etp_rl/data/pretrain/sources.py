@@ -75,7 +75,7 @@ class SourceConfig:
     path: str
     """episode file (``.json.gz``) of the source."""
     task_id: int = 1
-    """1 R2R-style, 2 RxR-style, 3 augmented / LLM-annotated (DESIGN §4)."""
+    """1 R2R-style, 2 RxR-style, 3 augmented / LLM-annotated (docs/architecture.md §4.7)."""
     ratio: float = 1.0
     """relative share of the mixture."""
     max_cycles: int = 100

@@ -1,4 +1,4 @@
-"""Instruction speakers for generated episodes (DESIGN §7): concise R2R-like, R2R clauses, RxR-like, hallucinating."""
+"""Instruction speakers for generated episodes (docs/architecture.md §7): concise R2R-like, R2R clauses, RxR-like, hallucinating."""
 
 from __future__ import annotations
 

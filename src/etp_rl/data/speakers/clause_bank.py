@@ -1,6 +1,6 @@
 """Mine R2R train instructions into a bank of typed clause templates (rule-based, deterministic).
 
-    python -m etp_rl.data.speakers.clause_bank      # --r2r ../shared/data/r2r/R2R_train.json (the default)
+    python -m etp_rl.data.speakers.clause_bank      # --r2r <data root>/r2r/R2R_train.json (the default; docs/data.md)
 
 Each instruction is split into clauses (at ``. , ; ! ?``, "and", "then"); each clause gets a type (``start``
 turn, ``exit`` a room, ``along`` a room, ``pass`` a landmark, ``door``, ``enter`` a room, ``turn``, ``walk``,

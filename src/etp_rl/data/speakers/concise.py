@@ -3,7 +3,7 @@
 "Turn around and walk out of the bedroom. Turn left down the hallway past the brown table and stop next to
 the green couch in the living room."
 
-Word choice follows the R2R train counts (``shared/data/README.md``, "What R2R instructions talk about"):
+Word choice follows the R2R train counts (``docs/data.md``, "What R2R instructions talk about"):
 turn/left/right/stop dominate the motion words, then down, wait, through, past, straight; places are named
 by their room type ("hallway", "bedroom", ...; "hall" sometimes), objects by their R2R word ("couch",
 "table", "sink", ...). It only names what the ``PathDescription`` says is visible.

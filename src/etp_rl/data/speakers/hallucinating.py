@@ -20,7 +20,7 @@ from .description import PathDescription
 
 __all__ = ["HallucinatingSpeaker", "HallucinationConfig", "Hallucinations"]
 
-# R2R's most frequent object and place words (shared/data/README.md "What R2R instructions talk about")
+# R2R's most frequent object and place words (docs/data.md "What R2R instructions talk about")
 OBJECT_VOCAB = ("door", "table", "bed", "chair", "couch", "sink", "fireplace", "rug", "counter", "desk", "painting",
                 "mirror", "window", "plant", "piano", "railing")
 ROOM_VOCAB = ("hallway", "bedroom", "bathroom", "kitchen", "dining room", "living room", "closet", "office",

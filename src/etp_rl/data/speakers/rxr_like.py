@@ -59,7 +59,7 @@ class RxRLikeSpeaker:
         True
     """
 
-    task_id = 2  # RxR-style (DESIGN §4)
+    task_id = 2  # RxR-style (docs/architecture.md §4.7)
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = int(seed)

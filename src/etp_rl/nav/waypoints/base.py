@@ -1,11 +1,11 @@
-"""Waypoint-predictor protocol and the batched candidate record (DESIGN §4, spec etpr1_reference §2).
+"""Waypoint-predictor protocol and the batched candidate record (docs/architecture.md §4.2, docs/reference.md §2).
 
 A predictor proposes at most ``max_candidates`` (5) navigable waypoints around each of K agents. Input is
 whatever the backend offers: the rendered panorama (``views``, house world: depth views) or the simulator
 itself (``sim``, e.g. the graph-oracle predictor reads the true neighbours of ``MP3DGraphSim``). Output is a
 padded :class:`Candidates` batch.
 
-Conventions (spec vlnce_conventions §5.1): heatmap angle bin a is 3·a degrees CLOCKWISE from the agent
+Conventions (docs/conventions.md §5.1): heatmap angle bin a is 3·a degrees CLOCKWISE from the agent
 heading; distance bin k is (k+1)·0.25 m. A candidate carries its counter-clockwise relative yaw
 ``angle_cc = (2π − a·2π/120) mod 2π`` (the controller's angle), its distance, and the counter-clockwise view
 index ``(12 − ⌊(a+5)/10⌋) mod 12`` whose features it inherits.
@@ -87,7 +87,7 @@ class WaypointPredictor(Protocol):
 
 
 def bins_to_candidates(angle_bin: torch.Tensor, dist_bin: torch.Tensor, mask: torch.Tensor) -> Candidates:
-    """Heatmap cells (angle bin [K,C], distance bin [K,C], mask [K,C]) -> :class:`Candidates` (spec §5.1)."""
+    """Heatmap cells (angle bin [K,C], distance bin [K,C], mask [K,C]) -> :class:`Candidates` (docs/conventions.md §5.1)."""
     a = angle_bin.long()
     angle_cc = torch.remainder(2 * math.pi - a.float() * (2 * math.pi / NUM_ANGLE_BINS), 2 * math.pi)
     view = torch.remainder(12 - torch.div(a + 5, 10, rounding_mode="floor"), 12)
@@ -100,7 +100,7 @@ def candidate_world_positions(
 ) -> torch.Tensor:
     """World positions [K,C,3] of polar candidates around agents at ``positions`` [K,3] / ``yaws`` [K].
 
-    yaw' = yaw + angle_cc; x' = x − d·sin yaw', z' = z − d·cos yaw', y' = y (spec §5.1, ``estimate_cand_pos``).
+    yaw' = yaw + angle_cc; x' = x − d·sin yaw', z' = z − d·cos yaw', y' = y (docs/conventions.md §5.1, ``estimate_cand_pos``).
     """
     th = yaws[:, None] + angle_cc
     out = positions[:, None, :].expand(-1, angle_cc.shape[1], 3).clone()

@@ -150,7 +150,7 @@ def heatmap_from_free_range(
 
 
 class DepthGeometricPredictor:
-    """Training-free waypoint predictor (DESIGN §4) reading the depth views; ≤ ``max_candidates`` peaks.
+    """Training-free waypoint predictor (docs/architecture.md §4.2) reading the depth views; ≤ ``max_candidates`` peaks.
 
     Args:
         clearance_m: free space kept beyond a waypoint (agent radius + margin).

@@ -1,8 +1,8 @@
 """Heatmap decoding shared by every heatmap predictor: softmax, circular pad, greedy NMS, sector sampling.
 
-Follows ETPNav's ``nms`` (spec etpr1_reference §2, vlnce_conventions §5.1): softmax over all 120×12 cells; up
+Follows ETPNav's ``nms`` (docs/reference.md §2, docs/conventions.md §5.1): softmax over all 120×12 cells; up
 to 5 greedy peaks; after each pick, zero the window |Δdistance| ≤ 7 bins (circular on the distance axis, the
-reading of etpr1_reference §2) and |Δangle| ≤ 5 rows around the fractional row centre ``idx/12`` (true
+reading of docs/reference.md §2) and |Δangle| ≤ 5 rows around the fractional row centre ``idx/12`` (true
 division, a reference quirk). Deviation: the reference pads one angle row at each end and strips the pads
 afterwards, which loses a peak picked on a pad row and wraps only one row; here the angle distance is exactly
 circular, so no pad is needed. Cells with probability 0 (logit −inf) are never picked.
@@ -36,7 +36,7 @@ def nms_peaks(
         good = val > 0
         picks.append(idx)
         ok.append(good)
-        r0 = idx.float() / nd  # ref quirk (spec §2): fractional row centre from true division
+        r0 = idx.float() / nd  # ref quirk (docs/reference.md §2): fractional row centre from true division
         c0 = (idx % nd).float()
         dr = (rows[None] - r0[:, None]).abs()
         dr = torch.minimum(dr, na - dr)  # circular angle axis (the reference pads one row each side)
@@ -53,7 +53,7 @@ def nms_peaks(
 def sample_in_sector(
     logits: torch.Tensor, angle_bin: torch.Tensor, mask: torch.Tensor, generator: torch.Generator | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Waypoint augmentation (spec §2): for each peak, sample a cell from the softmax over its view's 30° sector.
+    """Waypoint augmentation (docs/reference.md §2): for each peak, sample a cell from the softmax over its view's 30° sector.
 
     The sector of angle bin a is the 10 bins of view ⌊(a+5)/10⌋ (bins 10v−5 .. 10v+4, circular) × 12 distances.
     Returns (angle_bin [K,P], dist_bin [K,P]); padded entries are returned unchanged.

@@ -1,6 +1,6 @@
 """What a house is made of: room types, their materials, and the furniture each room type holds.
 
-The place and object words follow the R2R train counts of ``shared/data/README.md`` ("What R2R
+The place and object words follow the R2R train counts of ``docs/data.md`` ("What R2R
 instructions talk about"): hallways, bedrooms, bathrooms, kitchens, dining and living rooms, closets,
 offices and laundries; doors, tables, beds, chairs, couches, sinks, fireplaces, rugs, counters, desks,
 paintings, mirrors, windows, plants and pianos. Colours are named so that a speaker can say them.
@@ -205,7 +205,7 @@ def _extend(base: dict[str, tuple[FurnitureSpec, ...]], extra: dict[str, tuple[F
     return {room: specs + extra.get(room, ()) for room, specs in base.items()}
 
 
-# More of the R2R object words a one-storey house can hold (shared/data/README.md, "What R2R instructions talk
+# More of the R2R object words a one-storey house can hold (docs/data.md, "What R2R instructions talk
 # about", and the clause bank's slot words): lamps, stools round a kitchen island, benches, dressers, columns,
 # ottomans and more chairs. Opt-in per world manifest (``generator.catalog: r2r``); ``FURNITURE`` stays the
 # default so the worlds built with it regenerate unchanged.

@@ -25,7 +25,7 @@ _COLS = 16  # columns per view for visibility (5.6 deg each)
 _MIN_COLS = 3
 _MAX_DIST = 4.5
 _STOP_DIST = 1.6
-# R2R train counts of the object words (shared/data/README.md) -> salience weights
+# R2R train counts of the object words (docs/data.md) -> salience weights
 LANDMARK_WEIGHT = {
     "table": 2758, "dining table": 2758, "coffee table": 1500, "bed": 1220, "chair": 799, "armchair": 700,
     "office chair": 400, "couch": 781, "sink": 676, "fireplace": 538, "rug": 424, "counter": 378, "desk": 349,

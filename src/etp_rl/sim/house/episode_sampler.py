@@ -53,7 +53,7 @@ class EpisodeDraft:
 
 
 def yaw_to_quat(yaw: float) -> tuple[float, float, float, float]:
-    """Yaw-only quaternion [x, y, z, w] = [0, sin(yaw/2), 0, cos(yaw/2)] (spec §0)."""
+    """Yaw-only quaternion [x, y, z, w] = [0, sin(yaw/2), 0, cos(yaw/2)] (docs/conventions.md §0)."""
     return (0.0, math.sin(yaw / 2), 0.0, math.cos(yaw / 2))
 
 

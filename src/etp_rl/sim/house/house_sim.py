@@ -1,4 +1,4 @@
-"""``HouseSim``: the embedded procedural house world behind the ``Simulator`` contract (DESIGN §3.1)."""
+"""``HouseSim``: the embedded procedural house world behind the ``Simulator`` contract (docs/architecture.md §3.1)."""
 
 from __future__ import annotations
 

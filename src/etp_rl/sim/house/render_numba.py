@@ -1,7 +1,7 @@
 """Fused numba renderer of the house world: the same 12-view RGB-D panoramas as ``render.render_panorama``.
 
 The eager-torch renderer makes a separate pass over all B x 12 x H x W pixels for every step of the column fill,
-so it is bound by memory traffic (benchmarks/README.md, "Simulator (HouseSim)"). Here one ``@njit`` kernel does
+so it is bound by memory traffic (benchmarks/README.md §5). Here one ``@njit`` kernel does
 the whole render per (agent, view): the slab test of its W column rays against the agent's boxes (walls = the
 first ``n_wall_slots`` slots, the nearest hit; then the ``num_layers`` nearest partial boxes in front of it), the
 per-column wall material, and the analytic per-row fill (wall span, floor texture or ceiling, then the partial

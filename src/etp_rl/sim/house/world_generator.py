@@ -5,7 +5,7 @@
 Writes, under ``envs/<world>/``: ``r2r/{split}/{split}.json.gz`` + ``{split}_gt.json.gz`` (R2R-CE format,
 concise speaker or the one ``episodes.r2r.speaker`` names, R2R-CE agent: radius 0.10 m, 15 deg turns), ``rxr/{split}/{split}_guide.json.gz`` +
 ``{split}_guide_gt.json.gz`` (RxR-CE format, RxR-like speaker, RxR-CE agent: radius 0.18 m, 30 deg turns),
-``stats.json`` (the statistics of README "The house world") and ``preview/*.png``.
+``stats.json`` (the statistics of docs/worlds.md §1) and ``preview/*.png``.
 """
 
 from __future__ import annotations

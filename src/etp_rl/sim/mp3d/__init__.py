@@ -1,4 +1,4 @@
-"""Real Matterport3D navigation graphs as a simulator backend (DESIGN §3.2)."""
+"""Real Matterport3D navigation graphs as a simulator backend (docs/architecture.md §3.2)."""
 
 from __future__ import annotations
 

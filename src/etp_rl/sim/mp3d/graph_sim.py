@@ -1,4 +1,4 @@
-"""``MP3DGraphSim``: B agents standing on real Matterport3D viewpoints, moving along navigable edges (DESIGN §3.2).
+"""``MP3DGraphSim``: B agents standing on real Matterport3D viewpoints, moving along navigable edges (docs/architecture.md §3.2).
 
 What the ``Simulator`` contract means on a graph:
 
@@ -34,12 +34,12 @@ TWO_PI = 2 * math.pi
 
 
 def heading_to_yaw(heading: torch.Tensor | float) -> torch.Tensor:
-    """R2R heading (clockwise from +y in MP3D) -> Habitat yaw ψ = (2π − h) mod 2π (spec §0)."""
+    """R2R heading (clockwise from +y in MP3D) -> Habitat yaw ψ = (2π − h) mod 2π (docs/conventions.md §0)."""
     return torch.remainder(TWO_PI - torch.as_tensor(heading, dtype=torch.float32), TWO_PI)
 
 
 def yaw_to_target(delta: torch.Tensor) -> torch.Tensor:
-    """Habitat yaw facing displacement ``delta`` [...,3]: ψ = atan2(−dx, −dz) (spec §0)."""
+    """Habitat yaw facing displacement ``delta`` [...,3]: ψ = atan2(−dx, −dz) (docs/conventions.md §0)."""
     return torch.atan2(-delta[..., 0], -delta[..., 2])
 
 
