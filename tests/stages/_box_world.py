@@ -15,6 +15,7 @@ import etp_rl.config  # noqa: E402,F401
 from etp_rl.data.vlnce_files import EpisodeFile  # noqa: E402
 from etp_rl.envs import EpisodeSet, factory  # noqa: E402
 from etp_rl.envs.world import WorldParts, WorldSpec  # noqa: E402
+from etp_rl.runtime import MetricsLogger  # noqa: E402
 from etp_rl.sim.base import SimSettings  # noqa: E402
 
 SPLIT_SIZES = {"train": 40, "val_seen": 8, "val_unseen": 8}
@@ -48,3 +49,17 @@ def build_env(*args, **kwargs):
     from etp_rl.stages.common import build_env as build  # noqa: PLC0415
 
     return build(*args, **kwargs)
+
+
+def interrupt_after(monkeypatch, n_rows: int) -> None:
+    """Kill the stage (KeyboardInterrupt) right after its ``n_rows``-th metrics row."""
+    orig = MetricsLogger.log
+    count = {"n": 0}
+
+    def log(self, row):
+        orig(self, row)
+        count["n"] += 1
+        if count["n"] == n_rows:
+            raise KeyboardInterrupt("simulated kill")
+
+    monkeypatch.setattr(MetricsLogger, "log", log)

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from _box_world import box_cfg
-from etp_rl.runtime import MetricsLogger, load_checkpoint, read_jsonl
+from _box_world import box_cfg, interrupt_after
+from etp_rl.runtime import load_checkpoint, read_jsonl
 from etp_rl.stages import common
 from etp_rl.train import run_stage
 
@@ -84,24 +84,11 @@ def pretrained(tmp_path_factory):
     return d
 
 
-def _interrupt_after(monkeypatch, n_rows: int) -> None:
-    orig = MetricsLogger.log
-    count = {"n": 0}
-
-    def log(self, row):
-        orig(self, row)
-        count["n"] += 1
-        if count["n"] == n_rows:
-            raise KeyboardInterrupt("simulated kill")
-
-    monkeypatch.setattr(MetricsLogger, "log", log)
-
-
 @pytest.mark.parametrize(("first", "then"), [("cuda", "cpu"), ("cpu", "cuda")])
 def test_sft_started_on_one_device_resumes_on_the_other(pretrained, tmp_path, monkeypatch, first, then):
     init = f"init_from={pretrained}"
     with monkeypatch.context() as m:
-        _interrupt_after(m, 2)
+        interrupt_after(m, 2)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("sft", tmp_path, *SFT, init, f"device={first}"))
     run_stage(box_cfg("sft", tmp_path, *SFT, init, f"device={then}", "resume=true"))
@@ -114,7 +101,7 @@ def test_rft_resumes_across_devices(pretrained, tmp_path, monkeypatch):
     args = ("rft.num_iters=4", "rft.group_size=2", "rft.num_groups=2", "rft.eval_every=2", "rft.eval_episodes=4",
             f"init_from={pretrained}")
     with monkeypatch.context() as m:
-        _interrupt_after(m, 2)
+        interrupt_after(m, 2)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("rft", tmp_path, *args, "device=cuda"))
     run_stage(box_cfg("rft", tmp_path, *args, "device=cpu", "resume=true"))

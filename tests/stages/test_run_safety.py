@@ -15,28 +15,14 @@ import time
 import pytest
 import torch
 
-from _box_world import box_cfg
-from etp_rl.runtime import MetricsLogger, load_checkpoint, read_jsonl, save_checkpoint
+from _box_world import box_cfg, interrupt_after
+from etp_rl.runtime import load_checkpoint, read_jsonl, save_checkpoint
 from etp_rl.train import run_stage
 
 torch.set_num_threads(1)
 
 PRETRAIN = ("pretrain.num_steps=6", "pretrain.val_every=2", "pretrain.num_collect_episodes=8", "pretrain.val_samples=4",
             "pretrain.batch_size=8", "pretrain.report_split=null", "pretrain.optim.warmup_steps=1")
-
-
-def _interrupt_after(monkeypatch, n_rows: int) -> None:
-    """Kill the stage (KeyboardInterrupt) right after its ``n_rows``-th metrics row."""
-    orig = MetricsLogger.log
-    count = {"n": 0}
-
-    def log(self, row):
-        orig(self, row)
-        count["n"] += 1
-        if count["n"] == n_rows:
-            raise KeyboardInterrupt("simulated kill")
-
-    monkeypatch.setattr(MetricsLogger, "log", log)
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +112,7 @@ def _same_model(a, b) -> bool:
 
 def test_pretrain_killed_and_resumed_is_bit_identical(pretrained, tmp_path, monkeypatch):
     with monkeypatch.context() as m:
-        _interrupt_after(m, 3)  # killed after iteration 3: ckpt_2 is the latest
+        interrupt_after(m, 3)  # killed after iteration 3: ckpt_2 is the latest
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("pretrain", tmp_path, *PRETRAIN))
     run_stage(box_cfg("pretrain", tmp_path, *PRETRAIN, "resume=true"))
@@ -246,7 +232,7 @@ def test_rft_killed_and_resumed_equals_uninterrupted_run(tmp_path, monkeypatch):
            "rft.optim.lr=1e-3")
     run_stage(box_cfg("rft", tmp_path / "full", *rft))
     with monkeypatch.context() as m:
-        _interrupt_after(m, 2)
+        interrupt_after(m, 2)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("rft", tmp_path / "cut", *rft))
     run_stage(box_cfg("rft", tmp_path / "cut", *rft, "resume=true"))

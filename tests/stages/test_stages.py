@@ -7,8 +7,8 @@ import json
 import pytest
 import torch
 
-from _box_world import box_cfg
-from etp_rl.runtime import MetricsLogger, load_checkpoint, read_jsonl
+from _box_world import box_cfg, interrupt_after
+from etp_rl.runtime import load_checkpoint, read_jsonl
 from etp_rl.train import run_stage
 
 torch.set_num_threads(1)
@@ -40,19 +40,6 @@ def test_pretrain_learns_sap_and_writes_run(pretrained):
     assert summary["val_unseen/num_trajectories"] > 1
 
 
-def _interrupt_after(monkeypatch, n_rows: int) -> None:
-    orig = MetricsLogger.log
-    count = {"n": 0}
-
-    def log(self, row):
-        orig(self, row)
-        count["n"] += 1
-        if count["n"] == n_rows:
-            raise KeyboardInterrupt("simulated kill")
-
-    monkeypatch.setattr(MetricsLogger, "log", log)
-
-
 SFT = ("sft.num_iters=4", "sft.num_envs=4", "sft.eval_every=2", "sft.eval_episodes=4", "sft.optim.lr=1e-3")
 
 
@@ -61,7 +48,7 @@ def test_sft_resume_equals_uninterrupted_run(pretrained, tmp_path, monkeypatch):
     run_stage(box_cfg("sft", tmp_path / "full", *SFT, init))
     full = load_checkpoint(tmp_path / "full" / "checkpoints" / "ckpt_4.pt")
     with monkeypatch.context() as m:
-        _interrupt_after(m, 2)  # killed right after iteration 2 (checkpoint ckpt_2 written)
+        interrupt_after(m, 2)  # killed right after iteration 2 (checkpoint ckpt_2 written)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("sft", tmp_path / "cut", *SFT, init))
     run_stage(box_cfg("sft", tmp_path / "cut", *SFT, init, "resume=true"))
