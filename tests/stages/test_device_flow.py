@@ -67,6 +67,6 @@ def test_pipeline_on_explicit_cpu_makes_every_device_crossing(tmp_path, monkeypa
 
 
 def test_bad_device_value_fails_before_any_work(tmp_path):
-    with pytest.raises(ValueError, match=r"device='gpu' is not a device; allowed: auto \| cpu \| cuda \| cuda:N"):
+    with pytest.raises(ValueError, match=r"device='gpu': must be auto \| cpu \| cuda \| cuda:N"):
         run_stage(box_cfg("eval", tmp_path, "device=gpu", "eval.policy=expert"))
     assert not (tmp_path / "config.yaml").exists()

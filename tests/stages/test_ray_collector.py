@@ -51,5 +51,5 @@ def test_ray_collector_gives_the_multiprocess_losses(tmp_path, monkeypatch):
 
 
 def test_bad_collector_value(tmp_path):
-    with pytest.raises(ValueError, match="sft.collector must be 'local' or 'ray'"):
+    with pytest.raises(ValueError, match=r"sft\.collector='spark': must be one of local \| ray"):
         run_stage(box_cfg("sft", tmp_path, "sft.collector=spark", "sft.num_iters=1", "sft.num_envs=2"))
