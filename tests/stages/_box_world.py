@@ -63,3 +63,23 @@ def interrupt_after(monkeypatch, n_rows: int) -> None:
             raise KeyboardInterrupt("simulated kill")
 
     monkeypatch.setattr(MetricsLogger, "log", log)
+
+
+def kill_eval_after(monkeypatch, n_rows: int) -> None:
+    """Kill ``stage=eval`` (KeyboardInterrupt) right after its ``n_rows``-th episode row is written."""
+    import etp_rl.stages.evaluate as ev
+
+    orig = ev.evaluate
+
+    def killed(env, policy, on_episode=None, **kw):
+        calls = {"n": 0}
+
+        def cb(row, env_):
+            on_episode(row, env_)
+            calls["n"] += 1
+            if calls["n"] == n_rows:
+                raise KeyboardInterrupt("simulated kill")
+
+        return orig(env, policy, on_episode=cb, **kw)
+
+    monkeypatch.setattr(ev, "evaluate", killed)

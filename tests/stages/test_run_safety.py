@@ -15,7 +15,7 @@ import time
 import pytest
 import torch
 
-from _box_world import box_cfg, interrupt_after
+from _box_world import box_cfg, interrupt_after, kill_eval_after
 from etp_rl.runtime import load_checkpoint, read_jsonl, save_checkpoint
 from etp_rl.train import run_stage
 
@@ -146,29 +146,9 @@ def test_resume_falls_back_past_a_truncated_latest_checkpoint(pretrained, tmp_pa
 EVAL = ("eval.num_envs=2", "eval.num_episodes=6", "eval.split=val_unseen")
 
 
-def _kill_eval_after(monkeypatch, n_rows: int) -> None:
-    """Kill ``stage=eval`` (KeyboardInterrupt) right after its ``n_rows``-th episode row is written."""
-    import etp_rl.stages.evaluate as ev
-
-    orig = ev.evaluate
-
-    def killed(env, policy, on_episode=None, **kw):
-        calls = {"n": 0}
-
-        def cb(row, env_):
-            on_episode(row, env_)
-            calls["n"] += 1
-            if calls["n"] == n_rows:
-                raise KeyboardInterrupt("simulated kill")
-
-        return orig(env, policy, on_episode=cb, **kw)
-
-    monkeypatch.setattr(ev, "evaluate", killed)
-
-
 def _killed_eval(monkeypatch, d, *overrides) -> None:
     with monkeypatch.context() as m:
-        _kill_eval_after(m, 3)
+        kill_eval_after(m, 3)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("eval", d, *EVAL, *overrides))
     assert len(read_jsonl(d / "episodes.jsonl")) == 3
@@ -215,7 +195,7 @@ def test_pipeline_resumes_a_killed_evaluation(tmp_path, monkeypatch):
     cfg = ("pipeline.stages=[pretrain]", "pipeline.eval_episodes=6", "eval.num_envs=2", *PRETRAIN[:-1],
            "pretrain.num_steps=2")
     with monkeypatch.context() as m:
-        _kill_eval_after(m, 3)
+        kill_eval_after(m, 3)
         with pytest.raises(KeyboardInterrupt):
             run_stage(box_cfg("pipeline", tmp_path, *cfg))
     table = run_stage(box_cfg("pipeline", tmp_path, *cfg, "resume=true"))

@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from _box_world import box_cfg, interrupt_after
+from _box_world import box_cfg, interrupt_after, kill_eval_after
 from etp_rl.runtime import load_checkpoint, read_jsonl
 from etp_rl.train import run_stage
 
@@ -77,24 +77,9 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
 
 
 def test_eval_resumes_without_redoing_episodes(tmp_path, monkeypatch):
-    import etp_rl.stages.evaluate as ev
-
     cfg = box_cfg("eval", tmp_path, "eval.policy=expert", "eval.num_envs=4", "eval.split=val_unseen")
-    orig = ev.evaluate
-
-    def killed(env, policy, on_episode=None, **kw):
-        calls = {"n": 0}
-
-        def cb(row, env_):
-            on_episode(row, env_)
-            calls["n"] += 1
-            if calls["n"] == 3:
-                raise KeyboardInterrupt
-
-        return orig(env, policy, on_episode=cb, **kw)
-
     with monkeypatch.context() as m:
-        m.setattr(ev, "evaluate", killed)
+        kill_eval_after(m, 3)
         with pytest.raises(KeyboardInterrupt):
             run_stage(cfg)
     assert len(read_jsonl(tmp_path / "episodes.jsonl")) == 3
