@@ -72,9 +72,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         source, kwargs = env, {}
     kwargs |= collector_device_kwargs(ctx.device, env.device)  # observations cross once per step, in the collector
     explore = ExplorationType.RANDOM if student == "sample" else ExplorationType.DETERMINISTIC
-    ray = s.collector == "ray"
-    if s.collector not in ("local", "ray"):
-        raise ValueError(f"sft.collector must be 'local' or 'ray', got {s.collector!r}")
+    ray = s.collector == "ray"  # local | ray, checked with the config (config/validation.py)
     if ray:  # TorchRL's RayCollector: the same env factory and mixing policy on Ray actors (docs/scale.md)
         from etp_rl.stages.sft_ray import ray_dagger_collector  # noqa: PLC0415
 
