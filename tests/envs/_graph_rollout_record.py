@@ -14,7 +14,7 @@ import sys
 
 import torch
 
-from _rollout_record import _digest, _reduce, compare, one_thread  # noqa: F401  (compare is re-exported for the test)
+from _rollout_record import _digest, _is_uid, _reduce, compare, one_thread  # noqa: F401  (compare is re-exported for the test)
 from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION
 from etp_rl.envs.mp3d_graph import load_graph_split, make_r2r_graph_env
 
@@ -48,7 +48,7 @@ def _record(name: str, extra: dict) -> dict:
         td = td.set("action", act)
         out, td = env.step_and_maybe_reset(td)
         rec = {"/".join(k if isinstance(k, tuple) else (k,)): _reduce(out[k])
-               for k in out.keys(include_nested=True, leaves_only=True)}
+               for k in out.keys(include_nested=True, leaves_only=True) if not _is_uid(k)}
         rec.update({"sim/pos": _reduce(sim.positions), "sim/yaw": _reduce(sim.yaws),
                     "rec/path": _digest(env.recorder.path), "rec/lengths": _reduce(env.recorder.lengths)})
         out_steps.append(rec)

@@ -43,6 +43,11 @@ def _digest(t: torch.Tensor) -> str:
     return h.hexdigest()
 
 
+def _is_uid(key) -> bool:
+    """``("graph","node_uid")`` holds process-dependent ids (test_topo_nav checks them): not recorded."""
+    return isinstance(key, tuple) and key[-2:] == ("graph", "node_uid")
+
+
 def _reduce(t: torch.Tensor) -> tuple | str:
     """(dtype, shape, raw bytes) of a small tensor (compact to store, bit-exact to compare), else its digest."""
     t = t.detach().contiguous()
@@ -88,7 +93,7 @@ def _record(name: str, extra: dict) -> dict:
             td = td.set("stop_score", torch.rand(act.shape, generator=gen))
         out, td = env.step_and_maybe_reset(td)
         rec = {"/".join(k if isinstance(k, tuple) else (k,)): _reduce(out[k])
-               for k in out.keys(include_nested=True, leaves_only=True)}
+               for k in out.keys(include_nested=True, leaves_only=True) if not _is_uid(k)}
         rec.update({"sim/pos": _reduce(sim.positions), "sim/yaw": _reduce(sim.yaws),
                     "sim/collisions": _reduce(sim.collision_count), "rec/path": _digest(env.recorder.path),
                     "rec/lengths": _reduce(env.recorder.lengths), "rec/collided": _digest(env.recorder.collided),

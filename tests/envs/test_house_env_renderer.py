@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from etp_rl.envs import make_env
-from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION
+from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, NODE_UID
 from etp_rl.paths import envs_root
 
 pytestmark = pytest.mark.skipif(not (envs_root() / "house_default" / "r2r" / "val_unseen").is_dir(),
@@ -33,6 +33,8 @@ def test_same_rollout_with_either_renderer():
         assert torch.equal(x["action"], y["action"]) and torch.equal(x[EXPERT_ACTION], y[EXPERT_ACTION]), t
         for key in x.keys(include_nested=True, leaves_only=True):
             vx, vy = x[key], y[key]
+            if key[-2:] == NODE_UID:  # ids are unique per env: compare which slots hold one
+                vx, vy = vx > 0, vy > 0
             if vx.dtype.is_floating_point:  # the images are bit-identical, so everything downstream is too
                 assert torch.equal(vx.isnan(), vy.isnan()) and torch.equal(vx.nan_to_num(), vy.nan_to_num()), (t, key)
             else:

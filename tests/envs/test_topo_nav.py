@@ -7,7 +7,7 @@ from torchrl.envs.utils import check_env_specs
 
 from _box_sim import BoxSim, box_episodes, simple_tokenizer
 from etp_rl.envs import make_env
-from etp_rl.envs.contract import ACTION_MASK, EXPERT_ACTION, NODE_MASK, PAIR_DIST
+from etp_rl.envs.contract import ACTION_MASK, DEPTH_FEATS, EXPERT_ACTION, NODE_MASK, NODE_UID, PAIR_DIST, RGB_FEATS, VIEW_CAND
 
 N_EP = 12
 
@@ -177,3 +177,25 @@ def test_collision_metric_counts_every_collided_step():
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+def test_node_uid_names_each_panorama_capture():
+    """Equal ids carry equal panorama rows (what the planner's panorama cache relies on); every capture gets a fresh
+    id, also across resets and between two envs of one process; padding slots are 0."""
+    env, other = build(B=4, n=N_EP), build(B=4, n=N_EP)
+    traj = env.rollout(40, random_policy(torch.Generator().manual_seed(0)), break_when_any_done=False)
+    flat = traj.reshape(-1)
+    uid, real = flat[NODE_UID], flat[NODE_MASK][:, 1:1 + flat[NODE_UID].shape[1]]
+    assert (uid[~real] == 0).all() and (uid[real] > 0).all()
+    ids, first = {}, {}
+    for row, slot in real.nonzero().tolist():
+        u = int(uid[row, slot])
+        feats = (flat[RGB_FEATS][row, slot], flat[DEPTH_FEATS][row, slot], flat[VIEW_CAND][row, slot])
+        if u in ids:
+            assert all(torch.equal(a, b) for a, b in zip(ids[u], feats)), "one id, two different panoramas"
+        else:
+            ids[u] = feats
+            first[u] = row
+    assert int(traj["next", "done"].sum()) >= 4, "resets not covered"
+    assert len(ids) > 4 * 8  # many captures, each with its own id
+    assert not set(ids) & set(other.reset()[NODE_UID][other.reset()[NODE_UID] > 0].tolist())

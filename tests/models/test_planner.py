@@ -14,6 +14,7 @@ from etp_rl.envs.contract import (
     GHOST_OBS,
     INPUT_IDS,
     NODE_MASK,
+    NODE_UID,
     PAIR_DIST,
     POS_FTS,
     RGB_FEATS,
@@ -44,6 +45,9 @@ def _extend_and_permute(td: TensorDict, new: ObsDims, seed: int) -> tuple[Tensor
         x = torch.randn(B, Nv2, 12, dim, generator=g)
         x[bi, vperm] = td[k]
         out[k] = x
+    uid = torch.randint(1, 10**6, (B, Nv2), generator=g)  # garbage ids in the padding slots
+    uid[bi, vperm] = td[NODE_UID]
+    out[NODE_UID] = uid
     vc = torch.rand(B, Nv2, 12, generator=g) < 0.5
     vc[bi, vperm] = td[VIEW_CAND]
     out[VIEW_CAND] = vc

@@ -302,3 +302,70 @@ def test_policy_keeps_the_planner_parameter_names():
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+def _rollout_steps(n_steps: int = 4, B: int = 3) -> list:
+    """Observations of a growing graph: step t holds visited nodes 0..t, the node ids of earlier steps kept."""
+    from etp_rl.envs.contract import NODE_MASK, NODE_UID
+
+    base = obs(B, seed=21)
+    steps = []
+    for t in range(n_steps):
+        td = base.clone()
+        nm = td[NODE_MASK].clone()
+        Nv = td[NODE_UID].shape[1]
+        nm[:, 1:1 + Nv] = False
+        nm[:, 1:2 + t] = True
+        td[NODE_MASK] = nm
+        td[NODE_UID] = (torch.arange(B * Nv).view(B, Nv) + 1) * nm[:, 1:1 + Nv]
+        td["graph", "ghost_obs"] = td["graph", "ghost_obs"].clamp_max(t)  # ghosts seen from real nodes only
+        steps.append(td)
+    return steps
+
+
+def test_pano_cache_encodes_each_node_once_and_matches_fresh():
+    from etp_rl.envs.contract import NODE_UID
+
+    p, f = _fast()
+    rows = []
+    p.pano_encoder.register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
+    steps = _rollout_steps()
+    with torch.no_grad():
+        cached = [f(td) for td in steps]
+        assert rows == [3, 3, 3, 3]  # B new panoramas per step, not B * (t + 1)
+        rows.clear()
+        fresh = [p(td.exclude(NODE_UID)) for td in steps]
+        assert rows == [3, 6, 9, 12]
+        # one call over a whole trajectory batch (an update): each distinct id once
+        rows.clear()
+        p(torch.cat(steps))
+        assert rows == [12]
+    for a, b in zip(cached, fresh):
+        fin = torch.isfinite(b)
+        torch.testing.assert_close(a[fin], b[fin], atol=1e-6, rtol=1e-6)
+
+
+def test_pano_cache_off_in_train_mode_and_after_weight_change():
+    """Dropout makes equal panoramas differ in train mode: no reuse there; a weight change is seen after
+    ``invalidate`` names the weight."""
+    from etp_rl.envs.contract import NODE_UID
+
+    p, f = _fast()
+    rows = []
+    p.pano_encoder.register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
+    a, b = _rollout_steps(2)
+    with torch.no_grad():
+        p.train()
+        f(a), f(b)
+        assert rows == [3, 6]  # train mode: every panorama, every call
+        p.eval()
+        rows.clear()
+        f(a)
+        w = p.pano_encoder.rgb_linear.weight
+        w.add_(1.0)  # in place, like an optimizer step
+        f.invalidate([w])
+        after = f(b)
+        assert rows == [3, 6]  # nothing reused after the change
+        fresh = p(b.exclude(NODE_UID))
+    fin = torch.isfinite(fresh)
+    torch.testing.assert_close(after[fin], fresh[fin], atol=1e-6, rtol=1e-6)

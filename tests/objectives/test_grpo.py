@@ -273,3 +273,26 @@ def test_tanh_normal_trains_and_no_analytic_kl_raises():
 
 if __name__ == "__main__":
     pytest.main([__file__])
+
+
+@pytest.mark.parametrize("aggregation", ["trajectory_mean", "step_then_time", "step_mean"])
+def test_joint_batch_equals_mean_of_rollout_slices_only_for_trajectory_mean(aggregation):
+    """What ``rft.joint_update`` relies on: with trajectory_mean, one loss over the [groups*G, T] batch equals
+    the mean of the G per-rollout-index losses (batch[s::G]), value and gradient; the other aggregations weight
+    steps by the slice's lengths, so they differ."""
+    actor = make_masked_actor()
+    G = 4
+    data = make_padded_data(actor, N=8, T=5)
+    loss = GRPOLoss(actor, kl_to_ref_coeff=0.3, kl_estimator="exact", aggregation=aggregation, entropy_coeff=0.05)
+    lin = actor.module[0].module
+    with torch.no_grad():
+        lin.weight.add_(0.3 * torch.randn_like(lin.weight))
+    joint = _total(loss(data))
+    sliced = sum(_total(loss(data[s::G])) for s in range(G)) / G
+    if aggregation == "trajectory_mean":
+        torch.testing.assert_close(joint, sliced, rtol=1e-5, atol=1e-6)
+        gj = torch.autograd.grad(joint, lin.weight)[0]
+        gs = torch.autograd.grad(sum(_total(loss(data[s::G])) for s in range(G)) / G, lin.weight)[0]
+        torch.testing.assert_close(gj, gs, rtol=1e-5, atol=1e-6)
+    else:
+        assert not torch.allclose(joint, sliced, rtol=1e-4, atol=1e-5)

@@ -48,6 +48,7 @@ def pretrained(tmp_path_factory):
     ("sft", "device=gpu", r"device='gpu': must be auto \| cpu \| cuda \| cuda:N"),
     ("sft", "logger=[tensorbord]", r"logger=\['tensorbord'\]: must be a list of any of csv \| tensorboard"),
     ("sft", "sft.collector=dask", r"sft\.collector='dask': must be one of local \| ray"),
+    ("rft", "rft.joint_update=true", r"rft\.joint_update=true with rft\.loss\.aggregation='step_then_time'"),
 ])
 def test_bad_config_fails_before_any_work_naming_the_key(tmp_path, stage, override, message):
     d = tmp_path / "run"

@@ -76,6 +76,23 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     assert {"train/reward", "train/clip_fraction", "train/kl_to_ref", "eval/success", "eval/spl"} <= set(rows[-1])
 
 
+def test_rft_joint_update_gives_the_per_rollout_loss(pretrained, tmp_path):
+    """``rft.joint_update``: one loss call over the whole batch, the same loss as the G per-rollout calls
+    (trajectory_mean) on the same rollouts (dropout off: the trainable parts draw their own masks per call)."""
+    rows = {}
+    for joint in ("false", "true"):
+        d = tmp_path / joint
+        run_stage(box_cfg("rft", d, "rft=improved", "rft.num_iters=1", "rft.group_size=4", "rft.num_groups=2",
+                          "rft.eval_every=1", "rft.eval_episodes=4", f"rft.joint_update={joint}",
+                          "model.dropout=0", "model.attn_dropout=0", "model.task_drop_prob=0",
+                          f"init_from={pretrained}"))
+        rows[joint] = read_jsonl(d / "metrics.jsonl")[0]
+    a, b = rows["false"], rows["true"]
+    assert a["train/reward"] == b["train/reward"] and a["train/steps"] == b["train/steps"]  # same rollouts
+    for k in ("train/loss_objective", "train/kl_to_ref", "train/loss_kl_to_ref"):
+        assert b[k] == pytest.approx(a[k], rel=1e-4, abs=1e-7), k
+
+
 def test_eval_resumes_without_redoing_episodes(tmp_path, monkeypatch):
     cfg = box_cfg("eval", tmp_path, "eval.policy=expert", "eval.num_envs=4", "eval.split=val_unseen")
     with monkeypatch.context() as m:

@@ -2,6 +2,7 @@
 defaults:
   - stage: pipeline
   - env: house
+  - reward: null  # reward=<preset> replaces env.reward (conf/reward: reference, sr3, success_only, ne_clipped)
   - model: tiny
   - pretrain: default
   - sft: default

@@ -70,6 +70,10 @@ class RFTConfig:
     """Reference: DPFT + refinement + SAP head only."""
     rollout_grad_reduce: str = "sum"
     """sum over the G rollouts (reference) | mean."""
+    joint_update: bool = False
+    """One loss call on the whole [groups*G, T] batch instead of one per rollout index s (the reference's loop).
+    Needs ``loss.aggregation=trajectory_mean``, where both give the same loss (the G slices hold equally many
+    trajectories); fewer, larger planner calls and one text encoding per instruction instead of G."""
     train_subset: str = "rft"
     """The 10 % of training episodes disjoint from SFT's 90 %."""
     eval_every: int = 5

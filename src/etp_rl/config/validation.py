@@ -137,6 +137,7 @@ RULES: dict[str, Mapping[str, Any]] = {
         "num_iters": integer(1), "group_size": integer(1), "num_groups": integer(1), "update_epochs": integer(1),
         "temperature": number(0, lo_open=True), "dropout_in_sampling": boolean, "dropout_in_frozen": boolean,
         "trainable": nonempty_list, "rollout_grad_reduce": one_of("sum", "mean"), "train_subset": SUBSET,
+        "joint_update": boolean,
         "eval_every": integer(1), "eval_split": text, "eval_episodes": count_or_all, "select_metric": select_metric,
         "loss": {"clip_epsilon": number(0, lo_open=True), "clip_epsilon_high": optional(number(0, lo_open=True)),
                  "kl_to_ref_coeff": number(0), "kl_estimator": one_of("k3_taken", "exact"),
@@ -204,6 +205,9 @@ def check_config(cfg: DictConfig) -> None:
         if g == "pretrain" and cfg.pretrain.get("sources"):
             for i, src in enumerate(cfg.pretrain.sources):
                 _check(src, SOURCE, f"pretrain.sources[{i}].", errors)
+    if "rft" in groups and cfg.rft.get("joint_update") and cfg.rft.loss.get("aggregation") != "trajectory_mean":
+        errors.append(f"rft.joint_update=true with rft.loss.aggregation={cfg.rft.loss.aggregation!r}: one loss over "
+                      "the whole batch equals the per-rollout losses only with trajectory_mean")
     if stage == "eval" and cfg.eval.get("policy") == "planner" and not root["init_from"]:
         errors.append("init_from=None: stage=eval with eval.policy=planner needs init_from=<checkpoint file or "
                       "run folder> (or a baseline eval.policy: expert | stop | random | forward)")

@@ -17,6 +17,7 @@ slots are padding (``node_mask`` False). Padding never changes the scores of rea
 | ``("graph","depth_feats")`` | [B,Nv,12,Fd] | float | frozen depth feature of each view |
 | ``("graph","view_cand")`` | [B,Nv,12] | bool | view had a waypoint candidate (the "candidate flag") |
 | ``("graph","ghost_obs")`` | [B,Ng,M,2] | int64 | (visited slot 0..Nv-1, view 0..11) observations making up each ghost; -1 pad |
+| ``("graph","node_uid")`` | [B,Nv] | int64 | optional: an id per captured panorama (0 pad); equal ids have equal rgb/depth/view_cand rows |
 | ``("graph","pos_fts")`` | [B,N,7] | float | [sin h, cos h, sin e, cos e, d_euclid/30, d_graph/30, hops/10] wrt current node & heading |
 | ``("graph","pair_dist")`` | [B,N,N] | float | graph distances / 30 (STOP row/col 0), attention bias |
 | ``("graph","step_ids")`` | [B,N] | int64 | visit step for visited nodes, 0 for STOP, ghosts and padding |
@@ -24,6 +25,9 @@ slots are padding (``node_mask`` False). Padding never changes the scores of rea
 | ``action_mask`` | [B,N] | bool | legal actions: STOP and ghosts |
 | ``expert_action`` | [B] | int64 | the expert's choice (always present) |
 | ``episode_id`` / ``group_id`` | [B] | int64 | for grouping and logging |
+
+``node_uid`` lets a consumer encode each panorama once: the planner encodes each distinct id once per call and,
+across the grad-free calls of a rollout, keeps the embeddings of the ids it saw last (``PrecisionPlanner``).
 
 The view-angle feature of view k ([sin h, cos h, 0, 1] with h the view heading relative to the agent heading
 at capture) is the same for every node, so it is not stored; ``view_angle_features()`` builds it.
@@ -39,7 +43,7 @@ from tensordict import TensorDict
 
 __all__ = [
     "INPUT_IDS", "ATTENTION_MASK", "TASK_ID", "RGB_FEATS", "DEPTH_FEATS", "VIEW_CAND", "GHOST_OBS",
-    "POS_FTS", "PAIR_DIST", "STEP_IDS", "NODE_MASK", "ACTION_MASK", "EXPERT_ACTION", "EPISODE_ID", "GROUP_ID",
+    "POS_FTS", "PAIR_DIST", "STEP_IDS", "NODE_MASK", "NODE_UID", "ACTION_MASK", "EXPERT_ACTION", "EPISODE_ID", "GROUP_ID",
     "POS_FT_DIM", "ObsDims", "view_angle_features", "synthetic_observation",
 ]
 
@@ -54,6 +58,7 @@ POS_FTS = ("graph", "pos_fts")
 PAIR_DIST = ("graph", "pair_dist")
 STEP_IDS = ("graph", "step_ids")
 NODE_MASK = ("graph", "node_mask")
+NODE_UID = ("graph", "node_uid")
 ACTION_MASK = "action_mask"
 EXPERT_ACTION = "expert_action"
 EPISODE_ID = "episode_id"
@@ -158,6 +163,7 @@ def synthetic_observation(
             RGB_FEATS: torch.randn(B, Nv, NUM_VIEWS, dims.rgb_dim, generator=g) * vis_real[..., None, None],
             DEPTH_FEATS: torch.rand(B, Nv, NUM_VIEWS, dims.depth_dim, generator=g) * vis_real[..., None, None],
             VIEW_CAND: view_cand,
+            NODE_UID: (torch.arange(B * Nv).view(B, Nv) + 1) * vis_real,
             GHOST_OBS: ghost_obs,
             POS_FTS: pos_fts,
             PAIR_DIST: pair,

@@ -24,6 +24,7 @@ Observation space (all ``[B, ...]``; ``dims = ObsDims``; Fr/Fd = featuriser size
 | ``("graph","depth_feats")`` | [B,Nv,12,Fd] | float32 | depth feature of each view |
 | ``("graph","view_cand")`` | [B,Nv,12] | bool | the view had a waypoint candidate |
 | ``("graph","ghost_obs")`` | [B,Ng,M,2] | int64 | (visited slot, view) observations of each ghost, −1 pad |
+| ``("graph","node_uid")`` | [B,Nv] | int64 | id of each visited slot's panorama capture, unique in the process (0 pad) |
 | ``("graph","pos_fts")`` | [B,N,7] | float32 | [sin h, cos h, sin e, cos e, d/30, d_graph/30, hops/10] |
 | ``("graph","pair_dist")`` | [B,N,N] | float32 | graph distance / 30, STOP row/col and padding 0 |
 | ``("graph","step_ids")`` | [B,N] | int64 | visit step (1-based) of visited nodes, else 0 |
@@ -56,7 +57,9 @@ Idle slots (sequential mode, split exhausted) replay the worker's first episode 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
+import os
 import time
 from collections.abc import Callable, Iterator
 from typing import Any, Literal
@@ -68,7 +71,7 @@ from torchrl.envs import EnvBase
 
 from etp_rl.envs.contract import (
     ACTION_MASK, ATTENTION_MASK, DEPTH_FEATS, EPISODE_ID, EXPERT_ACTION, GHOST_OBS, GROUP_ID, INPUT_IDS,
-    NODE_MASK, PAIR_DIST, POS_FTS, RGB_FEATS, STEP_IDS, TASK_ID, VIEW_CAND, ObsDims,
+    NODE_MASK, NODE_UID, PAIR_DIST, POS_FTS, RGB_FEATS, STEP_IDS, TASK_ID, VIEW_CAND, ObsDims,
 )
 from etp_rl.envs.episode_tensors import EpisodeSet
 from etp_rl.envs.scheduler import EpisodeScheduler
@@ -90,6 +93,14 @@ STOP_SCORE = "stop_score"
 METRIC_KEYS = ("distance_to_goal", "success", "oracle_success", "oracle_navigation_error", "path_length", "spl",
                "ndtw", "sdtw", "collisions", "num_steps", "reward")
 RewardFn = Callable[..., torch.Tensor]
+
+_ENV_SERIAL = itertools.count()
+
+
+def _uid_base() -> int:
+    """High bits of this env's panorama ids: (process id, env serial), so ids of envs in one process, or
+    of workers whose observations meet in one policy, never collide (31 bits are left for the count)."""
+    return ((os.getpid() & 0x3FFFFF) << 41) | ((next(_ENV_SERIAL) & 0x3FF) << 31)
 
 
 class TopoNavEnv(EnvBase):
@@ -186,6 +197,8 @@ class TopoNavEnv(EnvBase):
         self.cur_node = torch.zeros(B, dtype=torch.long)  # visited slot of the current node
         self.rgb_buf = torch.zeros(B, Nv, 12, d.rgb_dim)
         self.depth_buf = torch.zeros(B, Nv, 12, d.depth_dim)
+        self.uid_buf = torch.zeros(B, Nv, dtype=torch.long)  # NODE_UID: a fresh id per panorama capture
+        self._uid_base, self._uid_next = _uid_base(), 1
         self.finished = torch.ones(B, dtype=torch.bool)
         self._scene_ids: list[str] = [episodes.scene_ids[0]] * B
         self._obs: TensorDict | None = None
@@ -216,6 +229,7 @@ class TopoNavEnv(EnvBase):
                                   task_id=Bounded(low=1, high=3, shape=(B,), dtype=torch.int64), shape=(B,)),
             graph=Composite(
                 rgb_feats=f32(Nv, 12, d.rgb_dim), depth_feats=f32(Nv, 12, d.depth_dim), view_cand=b(Nv, 12),
+                node_uid=i64(Nv),
                 ghost_obs=Bounded(low=-1, high=max(Nv, 12) - 1, shape=(B, Ng, M, 2), dtype=torch.int64),
                 pos_fts=f32(N, 7), pair_dist=Bounded(low=0.0, high=1.0, shape=(B, N, N), dtype=torch.float32),
                 step_ids=Bounded(low=0, high=self.max_steps, shape=(B, N), dtype=torch.int64),
@@ -303,6 +317,7 @@ class TopoNavEnv(EnvBase):
         self.num_decisions[idx] = 0
         self.rgb_buf[idx] = 0
         self.depth_buf[idx] = 0
+        self.uid_buf[idx] = 0
         self.finished[idx] = False
         self._observe(idx, front=torch.full_like(idx, -1), start=True)
 
@@ -326,6 +341,7 @@ class TopoNavEnv(EnvBase):
             self.cur_node[idx] = node
             self.rgb_buf[idx, node] = rgb
             self.depth_buf[idx, node] = depth
+            self.uid_buf[idx, node] = self._new_uids(idx.numel())  # a revisit re-captures: a new id
             cpos = cands.positions if cands.positions is not None else candidate_world_positions(
                 pos, yaw, cands.angle_cc, cands.distance)
             self.map.add_candidates(idx, node, cpos, cands.view, cands.mask, generator=self._gen)
@@ -360,7 +376,7 @@ class TopoNavEnv(EnvBase):
         if start or self._obs is None:
             rows.update({
                 INPUT_IDS: E.input_ids[ep], ATTENTION_MASK: E.attention_mask[ep], TASK_ID: E.task_id[ep],
-                RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx],
+                RGB_FEATS: self.rgb_buf[idx], DEPTH_FEATS: self.depth_buf[idx], NODE_UID: self.uid_buf[idx],
                 EPISODE_ID: self.episode_id[idx], GROUP_ID: self.group_id[idx], DATASET_INDEX: self.dataset_index[idx],
             })
         if self._obs is None:
@@ -375,10 +391,17 @@ class TopoNavEnv(EnvBase):
             if not start:
                 obs.get(RGB_FEATS)[idx, node] = self.rgb_buf[idx, node]
                 obs.get(DEPTH_FEATS)[idx, node] = self.depth_buf[idx, node]
+                obs.get(NODE_UID)[idx, node] = self.uid_buf[idx, node]
             mt = obs.get("metrics")
             for k in METRIC_KEYS:
                 mt.get(k)[idx] = 0.0
         self._update_action_mask(self._obs[ACTION_MASK])
+
+    def _new_uids(self, k: int) -> torch.Tensor:
+        """``k`` panorama ids never handed out before in this process (``_uid_base`` keeps envs apart)."""
+        u = self._uid_base + torch.arange(self._uid_next, self._uid_next + k)
+        self._uid_next += k
+        return u
 
     def _update_action_mask(self, amask: torch.Tensor) -> None:
         spec = self.full_action_spec["action"]

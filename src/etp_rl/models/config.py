@@ -66,6 +66,9 @@ class PlannerConfig:
     """Reuse text embeddings across steps of an episode when gradients are off (collection). This and the three
     precision switches below are read by ``models.precision.PrecisionPlanner`` (the stages wrap the planner in
     it); ``ETPPlanner`` itself always runs in its weights' dtype, without a cache."""
+    pano_cache: bool = True
+    """Reuse panorama embeddings across the steps of a rollout (grad off, observations with ``node_uid``, panorama
+    encoder in eval mode): each step encodes only the newly visited node. Read by ``PrecisionPlanner``."""
     text_packing: bool = True
     """Text encoder layers run their projections/FFN on real tokens only (packed); false = padded compute."""
     autocast_bf16: bool = False

@@ -8,7 +8,10 @@ Flow for a batch of observations (any batch shape; flattened to [B] inside):
    optional ``("instruction","text_embeds")`` entry ``[B,L',H]`` (aligned with ``attention_mask[:, :L']``)
    bypasses the encoder.
 2. panorama: only *real* visited panoramas are encoded (packed), visited feature = mean of its 12 view
-   tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros.
+   tokens, ghost feature = mean of the view tokens listed in ``ghost_obs``, STOP = zeros. With the optional
+   ``("graph","node_uid")`` key and the panorama encoder in eval mode (no dropout: equal inputs give equal
+   outputs), each distinct panorama is encoded once per call (in an update batch a node appears at every later
+   step of its trajectory); a caller may supply how (``encode_panos``, e.g. the precision wrapper's cache).
 3. nodes are compacted (real ones first, stable) and trimmed to the batch's largest real count; DPFT,
    refinement and the SAP head run *packed* (``layers.Packing``: projections, LN, FFN and SAP on real text
    tokens and real nodes only, SDPA on the padded layout); logits are scattered back to the contract's N with
@@ -36,6 +39,7 @@ from etp_rl.envs.contract import (
     GHOST_OBS,
     INPUT_IDS,
     NODE_MASK,
+    NODE_UID,
     PAIR_DIST,
     POS_FTS,
     RGB_FEATS,
@@ -56,6 +60,10 @@ __all__ = ["PARTS", "TEXT_EMBEDS", "ETPPlanner", "make_planner"]
 EncodeKeys = Callable[[torch.Tensor], torch.Tensor]
 """Instruction keys [U,1+L'] (task id, then token ids with -1 padding) -> embeddings [U,L',H]."""
 
+EncodePanos = Callable[[torch.Tensor, Callable[[torch.Tensor], torch.Tensor]], torch.Tensor]
+"""``(ids [U] sorted panorama ids, encode(which [K] indices into ids) -> [K,12,H]) -> [U,12,H]``: how the distinct
+panoramas of a call are encoded (e.g. the precision wrapper's cache reuses the previous call's)."""
+
 log = logging.getLogger(__name__)
 
 TEXT_EMBEDS = ("instruction", "text_embeds")
@@ -70,6 +78,10 @@ PARTS = {
     "mlm_head": "mlm_head",
 }
 """Names accepted by ``freeze`` -> submodule attribute."""
+
+
+def _encode_all(ids: torch.Tensor, encode: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    return encode(torch.arange(ids.numel(), device=ids.device))
 
 
 def _trim_len(mask: torch.Tensor) -> int:
@@ -164,8 +176,11 @@ class ETPPlanner(nn.Module):
 
     # ------------------------------------------------------------------ graph
     def node_features(self, rgb: torch.Tensor, depth: torch.Tensor, cand: torch.Tensor, ghost_obs: torch.Tensor,
-                      node_mask: torch.Tensor) -> torch.Tensor:
-        """[B,N,H] node image features: STOP zeros, visited = mean of its 12 view tokens, ghost = mean of its obs."""
+                      node_mask: torch.Tensor, node_uid: torch.Tensor | None = None,
+                      encode_panos: EncodePanos | None = None) -> torch.Tensor:
+        """[B,N,H] node image features: STOP zeros, visited = mean of its 12 view tokens, ghost = mean of its obs.
+
+        ``node_uid`` [B,Nv] (optional): panorama ids; in eval mode each distinct id is encoded once."""
         B, Nv, V = rgb.shape[:3]
         Ng = ghost_obs.shape[1]
         if node_mask.shape[1] != 1 + Nv + Ng:
@@ -176,8 +191,25 @@ class ETPPlanner(nn.Module):
         type_row = self.text_encoder.embeddings.token_type_embeddings.weight[1]
         with self._maybe_no_grad("pano"):
             wdt = self.pano_encoder.rgb_linear.weight.dtype  # bf16 on the bf16-inference path, else fp32
-            out = self.pano_encoder(rgb[vis_real].to(wdt), depth[vis_real].to(wdt), self.view_angles.to(wdt),
-                                    cand[vis_real], type_row)  # [R,12,H], R = real visited panoramas
+            rows = vis_real.reshape(-1).nonzero().squeeze(1)  # [R] flat (b, slot) of the real visited panoramas
+            angles = self.view_angles.to(wdt)
+
+            def encode(sel: torch.Tensor) -> torch.Tensor:  # [K] flat rows -> [K,12,H]
+                b, j = sel // Nv, sel % Nv
+                return self.pano_encoder(rgb[b, j].to(wdt), depth[b, j].to(wdt), angles, cand[b, j], type_row)
+
+            if node_uid is None or self.pano_encoder.training:
+                out = encode(rows)  # [R,12,H]
+            else:  # one encoding per distinct panorama
+                if node_uid.shape != vis_real.shape:
+                    raise ValueError(f"node_uid has shape {tuple(node_uid.shape)}, expected [B,Nv] = "
+                                     f"{tuple(vis_real.shape)} (one id per visited slot)")
+                uid = node_uid.reshape(-1)[rows]
+                ids, inv = torch.unique(uid, return_inverse=True)  # [U] sorted, [R]
+                first = torch.full_like(ids, rows.numel()).scatter_reduce(0, inv, torch.arange(rows.numel(),
+                                                                          device=inv.device), "amin")
+                src = rows[first]  # [U] a row holding each id
+                out = (encode_panos or _encode_all)(ids, lambda which: encode(src[which]))[inv]
         tok = out.new_zeros(B, Nv, V, out.shape[-1]).index_put((vis_real,), out)
         visited = tok.mean(2)  # [B,Nv,H]
         valid = ghost_obs[..., 0] >= 0  # [B,Ng,M]
@@ -187,12 +219,13 @@ class ETPPlanner(nn.Module):
         ghosts = seen.sum(2) / valid.sum(2).clamp_min(1)[..., None].to(seen.dtype)
         return torch.cat([tok.new_zeros(B, 1, tok.shape[-1]), visited, ghosts], 1)
 
-    def graph_forward(self, text: torch.Tensor, text_mask: torch.Tensor, obs: TensorDictBase
-                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def graph_forward(self, text: torch.Tensor, text_mask: torch.Tensor, obs: TensorDictBase,
+                      encode_panos: EncodePanos | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """DPFT + refinement + SAP on a flat [B] batch. Returns (text [B,L',H], graph [B,Nc,H], logits [B,N]);
         padding rows of text/graph are zeros (they are never computed)."""
         node_mask = obs[NODE_MASK].bool()
-        img = self.node_features(obs[RGB_FEATS], obs[DEPTH_FEATS], obs[VIEW_CAND].bool(), obs[GHOST_OBS], node_mask)
+        img = self.node_features(obs[RGB_FEATS], obs[DEPTH_FEATS], obs[VIEW_CAND].bool(), obs[GHOST_OBS], node_mask,
+                                 obs.get(NODE_UID, None), encode_panos)
         B, N = node_mask.shape
         # compact: real nodes first (stable), trimmed to the batch's largest real count
         Nc = int(node_mask.sum(1).max())
@@ -213,10 +246,12 @@ class ETPPlanner(nn.Module):
         return t_pk.unpack(tp), g_pk.unpack(gp), logits
 
     # ------------------------------------------------------------------ public passes
-    def forward(self, obs: TensorDictBase, encode_keys: EncodeKeys | None = None) -> torch.Tensor:
+    def forward(self, obs: TensorDictBase, encode_keys: EncodeKeys | None = None,
+                encode_panos: EncodePanos | None = None) -> torch.Tensor:
         """Observation TensorDict (any batch shape) -> SAP logits [*batch, N], -inf on illegal actions.
 
-        ``encode_keys``: see ``text_features`` (unused when ``obs`` holds ``TEXT_EMBEDS``)."""
+        ``encode_keys``: see ``text_features`` (unused when ``obs`` holds ``TEXT_EMBEDS``); ``encode_panos``: see
+        ``EncodePanos`` (used with ``node_uid`` in eval mode)."""
         shape = obs.batch_size
         flat = obs.reshape(-1) if len(shape) != 1 else obs
         if TEXT_EMBEDS in flat.keys(include_nested=True):
@@ -227,7 +262,7 @@ class ETPPlanner(nn.Module):
             text_mask = flat[ATTENTION_MASK].bool()[:, : text.shape[1]]
         else:
             text, text_mask = self.text_features(flat[INPUT_IDS], flat[ATTENTION_MASK], flat[TASK_ID], encode_keys)
-        _, _, logits = self.graph_forward(text, text_mask, flat)
+        _, _, logits = self.graph_forward(text, text_mask, flat, encode_panos)
         return logits.reshape(*shape, -1)
 
     def mlm_logits(self, input_ids_masked: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,

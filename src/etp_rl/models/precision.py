@@ -13,9 +13,12 @@ The bf16-weight modes run the planner's own code on the copies through ``torch.f
 
 With ``text_cache`` (grad-free ``forward`` calls, i.e. rollouts), the embeddings of the previous call's
 instructions are reused for the same instructions (one episode's steps), keyed on the precision mode, the text
-encoder's train/eval mode and its weights.
+encoder's train/eval mode and its weights. With ``pano_cache`` (grad-free calls on observations with
+``("graph","node_uid")``, panorama encoder in eval mode), the panorama embeddings of the previous call are
+reused for the same panorama ids: a rollout step encodes only the node it just visited, as the reference's
+graph map keeps each node's embedding from its visit.
 
-Both caches hold until told the weights changed: call ``invalidate(updated_by(optimizer))`` right after every
+The caches hold until told the weights changed: call ``invalidate(updated_by(optimizer))`` right after every
 ``optimizer.step()`` (the parameters with a gradient are the ones a torch optimizer changes), and
 ``invalidate()`` after any other in-place change (``load_state_dict`` on the planner). Swapping parameter
 *tensors* (``TensorDict.to_module``, as GRPO's frozen-reference pass does) needs no call: every entry is tied
@@ -98,6 +101,7 @@ class PrecisionPlanner:
         self.planner = planner
         self._bf16 = _CastCache()
         self._text_cache: dict | None = None
+        self._pano_cache: dict | None = None
 
     # ------------------------------------------------------------------ the planner's modes
     @property
@@ -120,17 +124,21 @@ class PrecisionPlanner:
         """Forget what was computed from ``params`` (default: every weight), after they changed in place."""
         if params is None:
             self._bf16.clear()
-            self._text_cache = None
+            self._text_cache = self._pano_cache = None
             return
         changed = {id(p) for p in params}
         for name in [n for n, (src, _) in self._bf16.items() if id(src) in changed]:
             del self._bf16[name]
-        c = self._text_cache
-        if c is not None and any(id(p) in changed for p in c["state"][2]):
-            self._text_cache = None
+        for name in ("_text_cache", "_pano_cache"):
+            c = getattr(self, name)
+            if c is not None and any(id(p) in changed for p in c["state"][2]):
+                setattr(self, name, None)
 
     def clear_text_cache(self) -> None:
         self._text_cache = None
+
+    def clear_pano_cache(self) -> None:
+        self._pano_cache = None
 
     # ------------------------------------------------------------------ passes
     def __call__(self, obs: TensorDictBase) -> torch.Tensor:
@@ -141,11 +149,13 @@ class PrecisionPlanner:
         mode = self._mode()
         device = obs[NODE_MASK].device
         embeds = TEXT_EMBEDS in obs.keys(include_nested=True)
-        encode = None
+        encode = panos = None
         if not embeds and self.cfg.text_cache and not torch.is_grad_enabled():
             encode = functools.partial(self._cached_encode, state=self._text_state(mode, device))
+        if self.cfg.pano_cache and not torch.is_grad_enabled():
+            panos = functools.partial(self._cached_panos, state=self._pano_state(mode, device))
         unused = ("mlm_head", "text") if embeds else ("mlm_head",)
-        return self._run(mode, device, "forward", (obs,), {"encode_keys": encode}, unused)
+        return self._run(mode, device, "forward", (obs,), {"encode_keys": encode, "encode_panos": panos}, unused)
 
     def mlm_logits(self, input_ids_masked: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
                    obs: TensorDictBase | None = None, positions: torch.Tensor | None = None) -> torch.Tensor:
@@ -202,6 +212,31 @@ class PrecisionPlanner:
         bf16-weight call swaps them)."""
         enc = self.planner.text_encoder
         return (enc.training, mode, tuple(enc.parameters()), device)
+
+    def _pano_state(self, mode: str, device: torch.device) -> tuple:
+        """What cached panorama embeddings depend on: the panorama encoder's weights and the type row it adds."""
+        p = self.planner
+        weights = (*p.pano_encoder.parameters(), p.text_encoder.embeddings.token_type_embeddings.weight)
+        return (p.pano_encoder.training, mode, weights, device)
+
+    def _cached_panos(self, ids: torch.Tensor, encode, state: tuple) -> torch.Tensor:
+        """``EncodePanos`` reusing the previous cached call's embeddings of the same panorama ids [U] (sorted)."""
+        c = self._pano_cache
+        if c is None or not c["ids"].numel() or not (c["state"][0:2] == state[0:2] and _same(c["state"][2], state[2])
+                                                     and c["state"][3] == state[3]):
+            emb = encode(torch.arange(ids.numel(), device=ids.device))
+        else:
+            old = c["ids"]
+            pos = torch.searchsorted(old, ids).clamp_max(old.numel() - 1)
+            hit = old[pos] == ids
+            if bool(hit.all()):
+                emb = c["emb"][pos]
+            else:
+                new = encode((~hit).nonzero().squeeze(1))
+                emb = new.new_empty(ids.numel(), *new.shape[1:])
+                emb[hit], emb[~hit] = c["emb"][pos[hit]].to(new.dtype), new
+        self._pano_cache = {"state": state, "ids": ids, "emb": emb}
+        return emb
 
     def _cached_encode(self, uniq: torch.Tensor, state: tuple) -> torch.Tensor:
         """``ETPPlanner.encode_keys`` reusing the embeddings of instructions seen in the previous cached call."""

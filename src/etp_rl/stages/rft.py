@@ -77,12 +77,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         batch = advantage(batch)
         # --- update: mu passes; reference semantics: one loss per rollout index s, summed (or averaged) over s
         stats = []
+        # (joint_update: the whole batch in one call; with trajectory_mean it is the mean of the G per-s losses)
+        chunks = [slice(None)] if r.joint_update else [slice(s, None, G) for s in range(G)]
+        scale = (1 / len(chunks) if r.rollout_grad_reduce == "mean"
+                 else G / len(chunks))  # "sum" over the G rollout indices
         for _ in range(r.update_epochs):
             optimizer.zero_grad()
-            for s in range(G):
-                out = loss_fn(batch[s::G])
+            for chunk in chunks:
+                out = loss_fn(batch[chunk])
                 loss = sum(v for k, v in out.items() if k.startswith("loss_"))
-                (loss / (G if r.rollout_grad_reduce == "mean" else 1)).backward()
+                (loss * scale).backward()
                 stats.append(out.detach())
             average_gradients(trainable)
             grad_norm = (torch.nn.utils.clip_grad_norm_(trainable, o.max_grad_norm) if o.max_grad_norm

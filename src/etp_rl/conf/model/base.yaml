@@ -25,6 +25,7 @@ tokenizer: minilm        # bert-base-uncased vocab shipped with all-MiniLM-L6-v2
 dropout_in_sampling: true  # reference: dropout on while sampling rollouts (docs/reference.md §8.1)
 dropout_in_frozen: true    # reference: frozen parts' dropout follows train mode (docs/reference.md §8.3)
 text_cache: true           # reuse text embeddings across an episode's steps when grad is off
+pano_cache: true           # reuse panorama embeddings across a rollout's steps (encode each node once)
 text_packing: true         # text layers compute on real tokens only (false: padded, as the reference)
 autocast_bf16: false       # bfloat16 autocast for the forward (logits stay float32)
 bf16_inference: false      # grad-free calls (rollouts, evaluation) on a cached bf16 weight copy

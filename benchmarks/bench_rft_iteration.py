@@ -1,0 +1,183 @@
+"""Where one GRPO RFT iteration spends its time, and rollouts/s, for config variants side by side in one process.
+
+Runs the real ``stage=rft`` loop (``etp_rl.stages.rft.run``) for ``--iters`` iterations per variant, variants
+interleaved ``--reps`` times, and splits the wall time into:
+
+- ``env``: the env's own step/reset work (``TopoNavEnv.timings``: render, perception, waypoints, map, expert,
+  controller);
+- ``policy (rollout)``: planner forwards while collecting (no grad);
+- ``loss (actor)`` / ``loss (reference)``: planner forwards inside ``GRPOLoss`` with grad (the actor) and
+  without (the frozen reference);
+- ``rollout bookkeeping``: the rest of the collection (TorchRL's ``env.rollout``, stacking, masks);
+- ``backward + step + rest``: the rest of the update (backward, clipping, the optimiser, advantages, logging);
+- ``selection eval``: the val_seen evaluations and checkpoints (every ``rft.eval_every`` iterations).
+
+Set-up (env and planner construction, the first numba compilation) is reported apart, once.
+
+    python benchmarks/bench_rft_iteration.py --init-from runs/x/sft --iters 10 --reps 2 \\
+        --variant base: --variant cache:model.node_cache=true -- rft=improved rft.num_groups=4
+
+A variant is ``name:override,override,...``; the overrides after ``--`` apply to every variant. Prints one
+table (median over repetitions) and writes it as JSON with ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import statistics
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_module
+
+import etp_rl.config  # noqa: F401  (registers the structured configs)
+import etp_rl.stages.rft as rft_stage
+from etp_rl.envs import TopoNavEnv
+from etp_rl.models import PrecisionPlanner
+from etp_rl.objectives import GRPOLoss
+
+
+
+class _Clock:
+    """Accumulates wall time per part while the stage runs (patched methods add to it)."""
+
+    def __init__(self) -> None:
+        self.t: dict[str, float] = defaultdict(float)
+        self.in_loss = False
+
+    @contextlib.contextmanager
+    def part(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.t[name] += time.perf_counter() - t0
+
+
+CLOCK = _Clock()
+
+
+def _patch() -> None:
+    fwd, loss_fwd, evaluate = PrecisionPlanner.forward, GRPOLoss.forward, rft_stage.evaluate_and_checkpoint
+
+    def timed_forward(self, obs):
+        if CLOCK.in_loss is None:  # inside the selection evaluation (booked there)
+            return fwd(self, obs)
+        if CLOCK.in_loss:
+            name = "loss (actor)" if torch.is_grad_enabled() else "loss (reference)"
+        else:
+            name = "policy (rollout)"
+        with CLOCK.part(name):
+            return fwd(self, obs)
+
+    def timed_loss(self, td):
+        CLOCK.in_loss = True
+        try:
+            with CLOCK.part("_loss"):
+                return loss_fwd(self, td)
+        finally:
+            CLOCK.in_loss = False
+
+    def timed_eval(*a, **k):
+        CLOCK.in_loss = None  # its planner forwards are part of "selection eval"
+        try:
+            with CLOCK.part("selection eval"):
+                return evaluate(*a, **k)
+        finally:
+            CLOCK.in_loss = False
+
+    PrecisionPlanner.forward = timed_forward
+    GRPOLoss.forward = timed_loss
+    rft_stage.evaluate_and_checkpoint = timed_eval
+    init = TopoNavEnv.__init__
+
+    def init_and_track(self, *a, **k):
+        init(self, *a, **k)
+        _ENVS.append(self)
+
+    TopoNavEnv.__init__ = init_and_track
+
+
+_ENVS: list[TopoNavEnv] = []
+
+
+def run_variant(overrides: list[str], init_from: str, iters: int) -> dict[str, float]:
+    """One ``stage=rft`` run of ``iters`` iterations; seconds per part, per iteration, and rollouts/s."""
+    with tempfile.TemporaryDirectory() as d, initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        cfg = compose("config", overrides=[
+            "stage=rft", f"init_from={init_from}", f"+run_dir={d}", "num_threads=1", "device=cpu", "logger=[]",
+            f"rft.num_iters={iters}", *overrides])
+        CLOCK.t.clear()
+        _ENVS.clear()
+        t0 = time.perf_counter()
+        rft_stage.run(cfg)
+        wall = time.perf_counter() - t0
+        rows = [json.loads(x) for x in (Path(d) / "metrics.jsonl").read_text().splitlines()]
+    t = dict(CLOCK.t)
+    env_s = sum(_ENVS[0].timings.values())  # the train env (built first); the selection env is inside its part
+    eval_s = t.get("selection eval", 0.0)
+    collect_s = sum(r["time/collect_s"] for r in rows)
+    update_s = sum(r["time/iter_s"] - r["time/collect_s"] for r in rows)
+    policy_s = t.get("policy (rollout)", 0.0)
+    out = {
+        "env": env_s,
+        "policy (rollout)": policy_s,
+        "rollout bookkeeping": collect_s - env_s - policy_s,  # TorchRL's env.rollout, stacking, masks
+        "loss (actor)": t.get("loss (actor)", 0.0),
+        "loss (reference)": t.get("loss (reference)", 0.0),
+        "backward + step + rest": update_s - t.get("_loss", 0.0),  # backward, clipping, optimiser, advantages, log
+        "selection eval": eval_s,
+    }
+    train_s = collect_s + update_s
+    rollouts = iters * cfg.rft.num_groups * cfg.rft.group_size
+    env_parts = {f"  env: {k}": v / iters for k, v in _ENVS[0].timings.items()}
+    return {**{k: v / iters for k, v in out.items()}, **env_parts,
+            "s/iteration (train: collect + update)": train_s / iters,
+            "s/iteration (with selection eval)": (train_s + eval_s) / iters,
+            "setup s (once)": wall - train_s - eval_s,
+            "rollouts/s (collect)": rollouts / collect_s, "rollouts/s (collect + update)": rollouts / train_s,
+            "steps/iteration": statistics.mean(r["train/steps"] for r in rows)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--init-from", required=True, help="an SFT run folder or checkpoint (the RFT start)")
+    ap.add_argument("--iters", type=int, default=10)
+    ap.add_argument("--reps", type=int, default=2)
+    ap.add_argument("--variant", action="append", default=None,
+                    help="name:override,override (default: one variant 'base' with no extra overrides)")
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("overrides", nargs="*", help="config overrides for every variant (after --)")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    _patch()
+    variants = {}
+    for v in a.variant or ["base:"]:
+        name, _, ov = v.partition(":")
+        variants[name] = [x for x in ov.split(",") if x]
+    results: dict[str, list[dict[str, float]]] = defaultdict(list)
+    for rep in range(a.reps):
+        for name, ov in variants.items():
+            r = run_variant([*a.overrides, *ov], a.init_from, a.iters)
+            results[name].append(r)
+            print(f"rep {rep} {name}: {r['s/iteration (train: collect + update)']:.2f} s/iteration, "
+                  f"{r['rollouts/s (collect)']:.1f} rollouts/s collecting", flush=True)
+    med = {n: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for n, rs in results.items()}
+    keys = list(next(iter(med.values())))
+    print("\n| seconds per iteration (median of %d) | %s |" % (a.reps, " | ".join(med)))
+    print("|---|" + "---|" * len(med))
+    for k in keys:
+        print(f"| {k} | " + " | ".join(f"{med[n][k]:.3f}" if med[n][k] < 100 else f"{med[n][k]:.0f}" for n in med)
+              + " |")
+    if a.out:
+        a.out.write_text(json.dumps({"overrides": a.overrides, "variants": variants, "runs": results,
+                                     "median": med}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
