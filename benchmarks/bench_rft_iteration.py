@@ -17,7 +17,9 @@ Set-up (env and planner construction, the first numba compilation) is reported a
     python benchmarks/bench_rft_iteration.py --init-from runs/x/sft --iters 10 --reps 2 \\
         --variant base: --variant cache:model.node_cache=true -- rft=improved rft.num_groups=4
 
-A variant is ``name:override,override,...``; the overrides after ``--`` apply to every variant. Prints one
+A variant is ``name:override,override,...``; the overrides after ``--`` apply to every variant. The token
+``bench.expert=on`` (not a config key) runs the training env with the expert, as the stage did before it
+switched the expert off for GRPO's rollouts. Prints one
 table (median over repetitions) and writes it as JSON with ``--out``.
 """
 
@@ -108,6 +110,23 @@ _ENVS: list[TopoNavEnv] = []
 
 def run_variant(overrides: list[str], init_from: str, iters: int) -> dict[str, float]:
     """One ``stage=rft`` run of ``iters`` iterations; seconds per part, per iteration, and rollouts/s."""
+    expert_on = "bench.expert=on" in overrides
+    overrides = [o for o in overrides if o != "bench.expert=on"]
+    build = rft_stage.build_env
+
+    def build_env(*a, **k):
+        if expert_on:
+            k.pop("expert", None)
+        return build(*a, **k)
+
+    rft_stage.build_env = build_env
+    try:
+        return _run_variant(overrides, init_from, iters)
+    finally:
+        rft_stage.build_env = build
+
+
+def _run_variant(overrides: list[str], init_from: str, iters: int) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as d, initialize_config_module(version_base=None, config_module="etp_rl.conf"):
         cfg = compose("config", overrides=[
             "stage=rft", f"init_from={init_from}", f"+run_dir={d}", "num_threads=1", "device=cpu", "logger=[]",

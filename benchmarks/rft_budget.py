@@ -32,7 +32,7 @@ from results_table import _train  # noqa: E402  (benchmarks/ is on sys.path when
 
 SFT = ["sft=improved", "sft.num_iters=400", "sft.num_envs=8", "sft.eval_every=20", "sft.eval_episodes=150",
        "sft.teacher_decay_interval=25", "sft.optim.lr=2e-4"]
-RFT = ["rft=improved", "rft.num_groups=4", "rft.eval_episodes=150", "rft.optim.lr=5e-5"]
+RFT = ["rft=improved", "rft.num_groups=4", "rft.eval_episodes=150", "rft.optim.lr=5e-5", "rft.joint_update=true"]
 
 
 def _eval(d: Path, ckpt: Path, seed: int, *extra: str) -> None:
@@ -112,7 +112,7 @@ def tables(out: Path, seeds: list[int], eval_at: list[int]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--workers", type=int, default=2, help="evaluations run in parallel with the next seed's training")
+    ap.add_argument("--workers", type=int, default=2, help="evaluations at once (seeds train side by side)")
     ap.add_argument("--out", type=Path, default=Path("runs/rft_budget"))
     ap.add_argument("--pretrain", required=True, help="pretraining run folder per seed, {S} = the seed")
     ap.add_argument("--iters", type=int, default=400)
@@ -122,7 +122,7 @@ def main() -> int:
     ap.add_argument("overrides", nargs="*", help="extra stage=rft overrides (after --)")
     a = ap.parse_args()
     if not a.collect:
-        with ThreadPoolExecutor(a.workers) as evals, ThreadPoolExecutor(a.workers) as seeds:
+        with ThreadPoolExecutor(a.workers) as evals, ThreadPoolExecutor(len(a.seeds)) as seeds:
             futs = [seeds.submit(run_seed, s, a.out, a.pretrain, a.iters, a.eval_every, a.eval_at, a.overrides,
                                  evals) for s in a.seeds]
             for f in futs:

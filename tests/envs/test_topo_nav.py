@@ -199,3 +199,15 @@ def test_node_uid_names_each_panorama_capture():
     assert int(traj["next", "done"].sum()) >= 4, "resets not covered"
     assert len(ids) > 4 * 8  # many captures, each with its own id
     assert not set(ids) & set(other.reset()[NODE_UID][other.reset()[NODE_UID] > 0].tolist())
+
+
+def test_without_expert_the_rollout_is_the_same_and_expert_action_is_zero():
+    """``expert.enabled=false`` (GRPO's rollouts): the expert is not run, nothing else changes."""
+    runs = []
+    for enabled in (True, False):
+        env = build(B=4, expert={"enabled": enabled})
+        runs.append(env.rollout(12, random_policy(torch.Generator().manual_seed(3)), break_when_any_done=False))
+    a, b = runs
+    assert (b[EXPERT_ACTION] == 0).all() and (b["next", EXPERT_ACTION] == 0).all() and (a[EXPERT_ACTION] > 0).any()
+    for key in (("next", "reward"), PAIR_DIST, ACTION_MASK, ("next", "done"), ("next", "metrics", "spl")):
+        assert torch.equal(a[key], b[key]), key

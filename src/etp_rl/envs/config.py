@@ -56,6 +56,8 @@ class ExpertConfig:
     stop_radius_m: float = 1.5
     expert_cost: str = "goal_dist"
     """goal_dist (reference) | path_plus_goal."""
+    enabled: bool = True
+    """False: the expert is not run and ``expert_action`` is 0 at every step (GRPO's rollouts never read it)."""
 
 
 @dataclass

@@ -189,7 +189,8 @@ def make_env(
         parts.sim, parts.episodes, feat, pred, dims=dims, max_steps=c.max_steps, schedule=c.schedule,
         group_size=c.group_size, worker_id=worker_id, num_workers=num_workers, seed=0 if seed is None else seed,
         back_algo=c.back_algo, tryout=c.tryout, waypoint_aug=c.waypoint_aug, stop_rule=c.stop_rule,
-        expert=Expert(c.expert.mode, c.expert.stop_radius_m, c.expert.expert_cost), reward=r.name,
+        expert=Expert(c.expert.mode, c.expert.stop_radius_m, c.expert.expert_cost) if c.expert.enabled else False,
+        reward=r.name,
         reward_kwargs=rkw, success_distance=c.success_distance, max_path_len=c.max_path_len,
         controller_factory=parts.controller_factory, map_backend=c.map_backend,
     )

@@ -31,7 +31,7 @@ Observation space (all ``[B, ...]``; ``dims = ObsDims``; Fr/Fd = featuriser size
 | ``("graph","node_mask")`` | [B,N] | bool | real tokens, STOP included |
 | ``("graph","current")`` | [B] | int64 | node index (1..Nv) of the current visited node (optional key) |
 | ``action_mask`` | [B,N] | bool | legal actions: STOP and alive ghosts; STOP only at the last step |
-| ``expert_action`` | [B] | int64 | expert's node index for this observation |
+| ``expert_action`` | [B] | int64 | expert's node index for this observation (0 when built with ``expert=False``) |
 | ``episode_id`` | [B] | int64 | unique per trajectory: group_id·G + member; −1 = idle slot |
 | ``group_id`` | [B] | int64 | unique per episode draw, shared by the G slots of a group; −1 idle |
 | ``dataset_index`` | [B] | int64 | index of the episode in the split (optional key); −1 idle |
@@ -122,7 +122,7 @@ class TopoNavEnv(EnvBase):
         tryout: tryout recovery when the simulator does not slide.
         waypoint_aug: sample each candidate inside its peak's sector (training).
         stop_rule: ``"in_place"`` or ``"best_stop_node"`` (reference; needs ``stop_score`` in the action).
-        expert: the :class:`Expert`; default R2R mode, 1.5 m.
+        expert: the :class:`Expert`; default R2R mode, 1.5 m. ``False``: no expert; ``expert_action`` is 0.
         reward: ``"r2r"``, ``"rxr"``, ``"success"`` or a callable; reward_kwargs go to it.
         success_distance: evaluation success radius (3.0 m).
         max_path_len: low-level positions kept per episode.
@@ -149,7 +149,7 @@ class TopoNavEnv(EnvBase):
         tryout: bool = True,
         waypoint_aug: bool = False,
         stop_rule: Literal["in_place", "best_stop_node"] = "in_place",
-        expert: Expert | None = None,
+        expert: Expert | None | Literal[False] = None,
         reward: str | RewardFn = "r2r",
         reward_kwargs: dict | None = None,
         success_distance: float = SUCCESS_DISTANCE,
@@ -172,7 +172,8 @@ class TopoNavEnv(EnvBase):
                             featurizer.rgb_dim, featurizer.depth_dim)
         self.max_steps, self.back_algo, self.tryout, self.waypoint_aug = max_steps, back_algo, tryout, waypoint_aug
         self.stop_rule, self.success_distance = stop_rule, success_distance
-        self.expert = expert or Expert()
+        self.expert_enabled = expert is not False
+        self.expert = expert if isinstance(expert, Expert) else Expert()
         self.reward_name = reward if isinstance(reward, str) else "callable"
         self.reward_fn = reward
         self.reward_kwargs = dict(reward_kwargs or {})
@@ -360,9 +361,12 @@ class TopoNavEnv(EnvBase):
         with self._timed("expert"):
             E = self.episodes
             ep = self.ep_index[idx]
-            sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
-            gpath = dist["vg"][torch.arange(idx.numel()), cur]  # [K,Ng] graph distance to each ghost
-            e = self.expert(self.sim, idx, E.goal[ep], self.map.g_real[idx], self.map.g_alive[idx], gpath, sg)
+            if self.expert_enabled:
+                sg = self.subgoals.update(self.sim, idx) if self.expert.mode == "rxr" else None
+                gpath = dist["vg"][torch.arange(idx.numel()), cur]  # [K,Ng] graph distance to each ghost
+                e = self.expert(self.sim, idx, E.goal[ep], self.map.g_real[idx], self.map.g_alive[idx], gpath, sg)
+            else:
+                e = torch.zeros(idx.numel(), dtype=torch.long)
             last = self.num_decisions[idx] >= self.max_steps - 1  # decision max_steps: STOP only (forced stop)
             expert = torch.where((e > 0) & ~last, e + Nv, 0)
             amask = f["node_mask"].clone()

@@ -39,7 +39,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     # --- env (group mode), planner, reference, loss, optimiser
     num_groups = shard(r.num_groups, "rft.num_groups")  # global groups fixed, G unchanged, split across ranks
     env = build_env(cfg, split="train", num_envs=G * num_groups, subset=r.train_subset, schedule="shuffle",
-                    group_size=G, seed=int(cfg.seed), worker_id=ctx.rank, num_workers=ctx.world_size)
+                    group_size=G, seed=int(cfg.seed), worker_id=ctx.rank, num_workers=ctx.world_size,
+                    expert={"enabled": False})  # GRPO never reads expert_action: skip the expert
     eval_env = build_env(cfg, split=r.eval_split, num_envs=min(16, G * r.num_groups), schedule="sequential",
                          back_algo="control", seed=int(cfg.seed), max_episodes=r.eval_episodes) if ctx.is_main else None
     planner = build_planner(cfg, env)
