@@ -17,6 +17,10 @@ Set-up (env and planner construction, the first numba compilation) is reported a
     python benchmarks/bench_rft_iteration.py --init-from runs/x/sft --iters 10 --reps 2 \\
         --variant base: --variant cache:model.node_cache=true -- rft=improved rft.num_groups=4
 
+``--planner-passes`` times only the planner's passes over one recorded batch instead (rollout pass with and
+without the panorama cache; update pass as G per-rollout calls or one joint call), alternated call by call, which
+resolves differences the whole-iteration timing cannot on a loaded machine.
+
 A variant is ``name:override,override,...``; the overrides after ``--`` apply to every variant. The token
 ``bench.expert=on`` (not a config key) runs the training env with the expert, as the stage did before it
 switched the expert off for GRPO's rollouts. Prints one
@@ -163,6 +167,63 @@ def _run_variant(overrides: list[str], init_from: str, iters: int) -> dict[str, 
             "steps/iteration": statistics.mean(r["train/steps"] for r in rows)}
 
 
+def planner_passes(init_from: str, overrides: list[str], reps: int) -> dict[str, float]:
+    """Median ms of the planner passes of one recorded RFT batch, variants alternated ``reps`` times:
+    the rollout pass (one call per step, as collection does) with and without panorama ids (the cache), and the
+    update's actor pass with grad (G per-rollout calls or one joint call), with and without panorama ids."""
+    from etp_rl.collectors import group_rollout  # noqa: PLC0415
+    from etp_rl.envs.contract import NODE_UID  # noqa: PLC0415
+    from etp_rl.models import freeze, make_actor  # noqa: PLC0415
+    from etp_rl.stages.common import build_env, build_planner, load_planner_weights  # noqa: PLC0415
+
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        cfg = compose("config", overrides=["stage=rft", "device=cpu", *overrides])
+    r = cfg.rft
+    G = r.group_size
+    env = build_env(cfg, split="train", num_envs=G * r.num_groups, subset=r.train_subset, schedule="shuffle",
+                    group_size=G, seed=0, expert={"enabled": False})
+    planner = build_planner(cfg, env)
+    load_planner_weights(planner, init_from)
+    freeze(planner, trainable=list(r.trainable), dropout_in_frozen=r.dropout_in_frozen)
+    fast = PrecisionPlanner(planner)
+    actor = make_actor(fast, temperature=r.temperature, dropout_in_sampling=r.dropout_in_sampling)
+    planner.train()
+    batch = group_rollout(env, actor, torch.arange(r.num_groups), group_size=G, max_steps=env.max_steps + 1)
+    planner.eval()  # the passes below without dropout, so both variants compute the same thing
+    no_uid = batch.exclude(NODE_UID)
+
+    def rollout(b):
+        fast.clear_pano_cache()
+        fast.clear_text_cache()
+        with torch.no_grad():
+            for t in range(b.shape[1]):
+                fast(b[:, t])
+
+    def update(b, joint):
+        for chunk in ([b] if joint else [b[s::G] for s in range(G)]):
+            fast(chunk).masked_fill(~chunk["action_mask"], 0).sum().backward()
+        planner.zero_grad()
+
+    cases = {"rollout pass, panorama ids (cache)": lambda: rollout(batch),
+             "rollout pass, no ids": lambda: rollout(no_uid),
+             "update pass, G calls, ids": lambda: update(batch, False),
+             "update pass, G calls, no ids": lambda: update(no_uid, False),
+             "update pass, joint call, ids": lambda: update(batch, True),
+             "update pass, joint call, no ids": lambda: update(no_uid, True)}
+    times: dict[str, list[float]] = defaultdict(list)
+    for fn in cases.values():
+        fn()  # warm-up
+    for _ in range(reps):
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(1e3 * (time.perf_counter() - t0))
+    out = {k: statistics.median(v) for k, v in times.items()}
+    out["batch steps (valid)"] = float(batch["collector", "mask"].sum())
+    out["batch T"] = float(batch.shape[1])
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--init-from", required=True, help="an SFT run folder or checkpoint (the RFT start)")
@@ -171,9 +232,19 @@ def main() -> None:
     ap.add_argument("--variant", action="append", default=None,
                     help="name:override,override (default: one variant 'base' with no extra overrides)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--planner-passes", action="store_true",
+                    help="instead: time the planner passes of one recorded batch (variants alternated --reps times)")
     ap.add_argument("overrides", nargs="*", help="config overrides for every variant (after --)")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if a.planner_passes:
+        res = planner_passes(a.init_from, a.overrides, a.reps)
+        print(f"\n| planner pass, one RFT batch (median ms of {a.reps}) | |\n|---|---|")
+        for k, v in res.items():
+            print(f"| {k} | {v:.1f} |")
+        if a.out:
+            a.out.write_text(json.dumps({"overrides": a.overrides, "median": res}, indent=1))
+        return
     _patch()
     variants = {}
     for v in a.variant or ["base:"]:
