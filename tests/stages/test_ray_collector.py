@@ -4,6 +4,7 @@ same DAgger losses as the multiprocess ``Collector`` on a fixed seed."""
 from __future__ import annotations
 
 import os
+from datetime import timedelta
 from pathlib import Path
 
 import pytest
@@ -16,6 +17,7 @@ from etp_rl.stages import sft
 from etp_rl.train import run_stage
 
 ray = pytest.importorskip("ray")
+torchrl_ray = pytest.importorskip("torchrl.weight_update._ray")
 torch.set_num_threads(1)
 HERE = Path(__file__).resolve().parent
 
@@ -37,6 +39,8 @@ def _losses(tmp_path, name, *extra):
 def test_ray_collector_gives_the_multiprocess_losses(tmp_path, monkeypatch):
     # worker processes and Ray actors import the box world through this importable env factory
     monkeypatch.setattr(sft, "build_env", _box_world.build_env)
+    # the weight-sync rendezvous waits for the Ray actors to start: 60 s by default, which a loaded CI box can miss
+    monkeypatch.setattr(torchrl_ray, "_DIST_TIMEOUT", timedelta(seconds=300))
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(HERE), str(HERE.parent / "envs"),
                                                       os.environ.get("PYTHONPATH", "")]))
     mp = _losses(tmp_path, "mp")
