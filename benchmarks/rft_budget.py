@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -29,6 +28,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from results_table import _train  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
+
+from etp_rl.compare import paired_table  # noqa: E402
+from etp_rl.failures import failure_table  # noqa: E402
 
 SFT = ["sft=improved", "sft.num_iters=400", "sft.num_envs=8", "sft.eval_every=20", "sft.eval_episodes=150",
        "sft.teacher_decay_interval=25", "sft.optim.lr=2e-4"]
@@ -88,25 +90,17 @@ def plot(out: Path, seeds: list[int], group_rollouts: int) -> Path:
 
 
 def tables(out: Path, seeds: list[int], eval_at: list[int]) -> str:
-    def runs(sub: str) -> list[str]:
-        return [str(out / f"seed{s}" / sub) for s in seeds]
+    def run(sub: str) -> list[Path]:
+        return [out / f"seed{s}" / sub for s in seeds]
 
-    spec = ["dagger=" + runs("eval_sft")[0], *runs("eval_sft")[1:]]
-    for it in eval_at:
-        spec += [f"rft_{it}=" + runs(f"eval_rft_{it}")[0], *runs(f"eval_rft_{it}")[1:]]
-    spec += ["rft_best=" + runs("eval_rft_best")[0], *runs("eval_rft_best")[1:]]
-    py = sys.executable
-    cmp = subprocess.run([py, "-m", "etp_rl.compare", "--metrics", "success", "spl", "ndtw", "oracle_success",
-                          "path_length", "--runs", *spec], capture_output=True, text=True, check=True).stdout
-    fail = subprocess.run([py, "-m", "etp_rl.failures", "--runs", *spec], capture_output=True, text=True,
-                          check=True).stdout
-    shuf = ["dagger=" + runs("eval_sft")[0], *runs("eval_sft")[1:],
-            "dagger_shuffled=" + runs("eval_sft_shuffled")[0], *runs("eval_sft_shuffled")[1:],
-            "rft_best=" + runs("eval_rft_best")[0], *runs("eval_rft_best")[1:],
-            "rft_best_shuffled=" + runs("eval_rft_best_shuffled")[0], *runs("eval_rft_best_shuffled")[1:]]
-    shuf_t = subprocess.run([py, "-m", "etp_rl.compare", "--metrics", "success", "spl", "ndtw", "--runs", *shuf],
-                            capture_output=True, text=True, check=True).stdout
-    return f"## Paired against the DAgger start\n\n{cmp}\n## Failure split\n\n{fail}\n## Shuffled instructions\n\n{shuf_t}"
+    curve = {"dagger": run("eval_sft"), **{f"rft_{it}": run(f"eval_rft_{it}") for it in eval_at},
+             "rft_best": run("eval_rft_best")}
+    shuffled = {name: run(sub) for name, sub in (("dagger", "eval_sft"), ("dagger_shuffled", "eval_sft_shuffled"),
+                                                 ("rft_best", "eval_rft_best"),
+                                                 ("rft_best_shuffled", "eval_rft_best_shuffled"))}
+    cmp = paired_table(curve, ["success", "spl", "ndtw", "oracle_success", "path_length"])
+    return (f"## Paired against the DAgger start\n\n{cmp}\n## Failure split\n\n{failure_table(curve)}\n"
+            f"## Shuffled instructions\n\n{paired_table(shuffled, ['success', 'spl', 'ndtw'])}")
 
 
 def main() -> int:

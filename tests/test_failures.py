@@ -9,9 +9,9 @@ import pytest
 from etp_rl.failures import OUTCOMES, failure_table, main, outcome, outcome_shares, transitions
 
 
-def _row(eid, success=0.0, oracle=0.0, path=5.0, geo=10.0, forced=False):
+def _row(eid, success=0.0, oracle=0.0, path=5.0, geo=10.0):
     return {"episode_id": eid, "success": success, "oracle_success": oracle, "path_length": path,
-            "geodesic_distance": geo, "forced_stop": forced}
+            "geodesic_distance": geo}
 
 
 def test_each_outcome_by_its_rule():

@@ -60,9 +60,9 @@ def failure_table(runs: dict[str, list[Path]]) -> str:
     """Markdown: outcome shares per run, then the transition matrix of each run against the first."""
     names = list(runs)
     eps = {n: [load_episodes(d) for d in dirs] for n, dirs in runs.items()}
-    seeds = {len(v) for v in eps.values()}
-    if len(seeds) != 1:
-        raise ValueError(f"every run needs the same number of folders (seeds); got {dict((n, len(v)) for n, v in eps.items())}")
+    counts = {n: len(v) for n, v in eps.items()}
+    if len(set(counts.values())) != 1:
+        raise ValueError(f"every run needs the same number of folders (seeds); got {counts}")
     lines = ["| run | " + " | ".join(OUTCOMES) + " | episodes × seeds |", "|---" * (len(OUTCOMES) + 2) + "|"]
     for n in names:
         shares = np.array([[outcome_shares(list(e.values()))[k] for k in OUTCOMES] for e in eps[n]])

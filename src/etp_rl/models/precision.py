@@ -79,6 +79,11 @@ def _same(a: tuple, b: tuple) -> bool:
     return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
 
 
+def _same_state(a: tuple, b: tuple) -> bool:
+    """Cache states ``(train mode, precision mode, weights, device)`` equal, the weights by identity."""
+    return a[0:2] == b[0:2] and _same(a[2], b[2]) and a[3] == b[3]
+
+
 class PrecisionPlanner:
     """Runs ``planner`` in the precision of ``planner.cfg`` (``autocast_bf16``, ``bf16_inference``,
     ``bf16_training``) with its bf16 weight copies and, per ``text_cache``, the rollout text cache.
@@ -222,8 +227,7 @@ class PrecisionPlanner:
     def _cached_panos(self, ids: torch.Tensor, encode, state: tuple) -> torch.Tensor:
         """``EncodePanos`` reusing the previous cached call's embeddings of the same panorama ids [U] (sorted)."""
         c = self._pano_cache
-        if c is None or not c["ids"].numel() or not (c["state"][0:2] == state[0:2] and _same(c["state"][2], state[2])
-                                                     and c["state"][3] == state[3]):
+        if c is None or not c["ids"].numel() or not _same_state(c["state"], state):
             emb = encode(torch.arange(ids.numel(), device=ids.device))
         else:
             old = c["ids"]
@@ -241,8 +245,7 @@ class PrecisionPlanner:
     def _cached_encode(self, uniq: torch.Tensor, state: tuple) -> torch.Tensor:
         """``ETPPlanner.encode_keys`` reusing the embeddings of instructions seen in the previous cached call."""
         c = self._text_cache
-        if c is None or not (c["state"][0:2] == state[0:2] and _same(c["state"][2], state[2])
-                             and c["state"][3] == state[3]):
+        if c is None or not _same_state(c["state"], state):
             emb = self.planner.encode_keys(uniq)
         else:
             Lmax = max(uniq.shape[1], c["keys"].shape[1])

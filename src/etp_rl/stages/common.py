@@ -191,8 +191,7 @@ def evaluate(
             ep = env.episodes.episodes[ds]
             row = {"dataset_index": ds, "episode_id": ep.episode_id, "scene_id": ep.scene_id,
                    **{k: float(final["metrics", k][i]) for k in METRIC_KEYS},
-                   "geodesic_distance": float(env.episodes.shortest[ds]),  # start -> goal (NaN if unknown)
-                   "forced_stop": bool(final["truncated"][i])}  # STOP imposed by the step limit
+                   "geodesic_distance": float(env.episodes.shortest[ds])}  # start -> goal (NaN if unknown)
             rows.append(row)
             if trace is not None:
                 trace({**row, "_slot": i}, traj, env)
