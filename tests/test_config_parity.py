@@ -41,5 +41,21 @@ def test_configs_compose(overrides):
     assert (cfg.sft.student_action, cfg.sft.teacher_min) == (("argmax", 0.3) if improved else ("sample", 0.0))
 
 
+@pytest.mark.parametrize("ablation, expected", [
+    ("sample_dropout", {"dropout_in_sampling": True, "dropout_in_frozen": False}),
+    ("frozen_dropout", {"dropout_in_sampling": False, "dropout_in_frozen": True}),
+    ("temperature_scaling", {"temperature": 2.0, "temperature_end": 1.0}),
+    ("multi_epoch", {"update_epochs": 2}),
+])
+def test_grpo_ablation_flips_one_setting_of_the_recipe(ablation, expected):
+    """``grpo_ablation=<switch>`` changes only its own keys of the chosen rft preset."""
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        base = compose("config", overrides=["stage=rft", "rft=improved"])
+        cfg = compose("config", overrides=["stage=rft", "rft=improved", f"grpo_ablation={ablation}"])
+    changed = {k for k in cfg.rft if cfg.rft[k] != base.rft[k]}
+    assert {k: cfg.rft[k] for k in expected} == expected
+    assert changed == {k for k in expected if base.rft[k] != expected[k]}
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

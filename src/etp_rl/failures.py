@@ -15,7 +15,6 @@ baseline; runs must cover the same episodes seed by seed (as for ``etp_rl.compar
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from etp_rl.compare import load_episodes, parse_runs
-from etp_rl.report.failure import FAILURE_KINDS, failure_kind
+from etp_rl.report.failure import FAILURE_KINDS, failure_kind, start_distance
 
 __all__ = ["OUTCOMES", "outcome", "outcome_shares", "transitions", "failure_table", "main"]
 
@@ -31,9 +30,9 @@ OUTCOMES = tuple(FAILURE_KINDS)
 
 
 def outcome(row: dict) -> str:
-    """The kind of one ``episodes.jsonl`` row; D0 is its ``geodesic_distance``."""
-    d0 = row.get("geodesic_distance")
-    if row["success"] < 0.5 and row["oracle_success"] < 0.5 and (d0 is None or math.isnan(d0)):
+    """The kind of one ``episodes.jsonl`` row; D0 is its ``geodesic_distance`` (``start_distance``)."""
+    d0 = start_distance(row)
+    if row["success"] < 0.5 and row["oracle_success"] < 0.5 and d0 is None:
         raise ValueError(f"episode {row.get('episode_id')}: no geodesic_distance in its row, so 'stopped_early' "
                          "cannot be told from 'never_near'; evaluate again with this version")
     return failure_kind(row, d0)

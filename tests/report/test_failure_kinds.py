@@ -22,3 +22,14 @@ def _row(success, oracle, pl):
 def test_failure_kind(row, d0, kind):
     assert failure_kind(row, d0) == kind
     assert kind in FAILURE_KINDS
+
+
+def test_start_distance_reads_the_row_then_the_trace():
+    """One D0 for the report and ``etp_rl.failures``: the row's ``geodesic_distance``, else the trace's."""
+    from etp_rl.report.failure import start_distance
+
+    trace = {"start_distance": 9.87}
+    assert start_distance({"geodesic_distance": 9.8712}, trace) == 9.8712
+    assert start_distance({"geodesic_distance": float("nan")}, trace) == 9.87
+    assert start_distance({}, trace) == 9.87
+    assert start_distance({}, None) is None

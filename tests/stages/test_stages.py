@@ -9,6 +9,7 @@ import torch
 
 from _box_world import box_cfg, interrupt_after, kill_eval_after
 from etp_rl.runtime import load_checkpoint, read_jsonl
+from etp_rl.stages.rft import temperature_at
 from etp_rl.train import run_stage
 
 torch.set_num_threads(1)
@@ -66,7 +67,8 @@ def test_sft_resume_equals_uninterrupted_run(pretrained, tmp_path, monkeypatch):
 
 def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     cfg = box_cfg("rft", tmp_path, "rft.num_iters=2", "rft.group_size=4", "rft.num_groups=2", "rft.eval_every=2",
-                  "rft.eval_episodes=4", "rft.update_epochs=2", f"init_from={pretrained}")
+                  "rft.eval_episodes=4", "rft.update_epochs=2", "rft.temperature=2", "rft.temperature_end=1",
+                  f"init_from={pretrained}")
     run_stage(cfg)
     pre = load_checkpoint(pretrained / "checkpoints" / "best.pt")["model"]
     post = load_checkpoint(tmp_path / "checkpoints" / "ckpt_2.pt")["model"]
@@ -74,6 +76,13 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     assert changed and changed <= {"dpft", "refine", "sap_head"}, changed
     rows = read_jsonl(tmp_path / "metrics.jsonl")
     assert {"train/reward", "train/clip_fraction", "train/kl_to_ref", "eval/success", "eval/spl"} <= set(rows[-1])
+    assert [r["train/temperature"] for r in rows] == [2.0, 1.0]  # the "+ Temperature Scaling" schedule, 2 -> 1
+
+
+def test_temperature_schedule_is_linear_from_start_to_end():
+    assert [temperature_at(i, 5, 2.0, 1.0) for i in range(5)] == [2.0, 1.75, 1.5, 1.25, 1.0]
+    assert [temperature_at(i, 3, 0.5, None) for i in range(3)] == [0.5, 0.5, 0.5]
+    assert temperature_at(0, 1, 2.0, 1.0) == 2.0
 
 
 def test_rft_joint_update_gives_the_per_rollout_loss(pretrained, tmp_path):

@@ -7,6 +7,7 @@ defaults:
   - pretrain: default
   - sft: default
   - rft: default
+  - grpo_ablation: null  # grpo_ablation=<switch> flips one of the paper's Table III GRPO settings on top of rft (conf/grpo_ablation)
   - eval: default
   - _self_
 

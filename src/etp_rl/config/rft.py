@@ -62,6 +62,9 @@ class RFTConfig:
     """μ, passes over each batch (reference 1; yaml said 4)."""
     temperature: float = 1.0
     """Sampling temperature on the logits (reference: constant 1; its T_start/T_end keys were dead)."""
+    temperature_end: float | None = None
+    """Temperature at the last iteration, linear from ``temperature`` (the paper's "+ Temperature Scaling"
+    ablation: 2 -> 1); null = constant."""
     dropout_in_sampling: bool = True
     """Dropout active while sampling rollouts (reference True)."""
     dropout_in_frozen: bool = True

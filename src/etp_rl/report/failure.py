@@ -10,15 +10,16 @@
 ``D0`` is the geodesic distance start -> goal: a ``stopped_early`` agent stopped before it had walked far
 enough to reach the goal's 3 m disc at all, whatever its direction. The kinds partition the episodes. A
 geodesic distance drops by at most the length walked, so ``PL < D0 - 3 m`` implies "never within 3 m"; the
-rule needs only the episode metrics and ``D0`` (the trace's ``start_distance``). Without ``D0`` an
-unsuccessful episode with OSR = 0 is ``never_near``.
+rule needs only the episode metrics and ``D0`` (:func:`start_distance`: the row's ``geodesic_distance``, else the
+trace's ``start_distance``). Without ``D0`` an unsuccessful episode with OSR = 0 is ``never_near``.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
-__all__ = ["FAILURE_KINDS", "failure_kind"]
+__all__ = ["FAILURE_KINDS", "failure_kind", "start_distance"]
 
 FAILURE_KINDS = {
     "success": "stopped within 3 m",
@@ -26,6 +27,15 @@ FAILURE_KINDS = {
     "stopped_early": "stopped too early",
     "never_near": "never came within 3 m",
 }
+
+
+def start_distance(row: dict[str, Any], trace: dict[str, Any] | None = None) -> float | None:
+    """``D0`` of one episode: its ``episodes.jsonl`` row's ``geodesic_distance``, else its trace's
+    ``start_distance`` (rows written before the field existed), else None."""
+    d0 = row.get("geodesic_distance")
+    if d0 is not None and not math.isnan(d0):
+        return float(d0)
+    return trace.get("start_distance") if trace else None
 
 
 def failure_kind(row: dict[str, Any], start_distance: float | None, radius: float = 3.0) -> str:

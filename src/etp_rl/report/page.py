@@ -11,7 +11,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from etp_rl.report.failure import FAILURE_KINDS, failure_kind
+from etp_rl.report.failure import FAILURE_KINDS, failure_kind, start_distance
 from etp_rl.report.load import EvalRun, load_run, run_names
 
 __all__ = ["build_data", "choose_panorama_episodes", "write_report"]
@@ -36,7 +36,7 @@ def choose_panorama_episodes(run: EvalRun, n: int) -> list[str]:
     for r in run.rows:
         t = run.traces.get(str(r["episode_id"]))
         if t is not None:
-            by_kind[failure_kind(r, t.get("start_distance"))].append(str(r["episode_id"]))
+            by_kind[failure_kind(r, start_distance(r, t))].append(str(r["episode_id"]))
     out: list[str] = []
     while len(out) < n and any(by_kind.values()):
         for ids in by_kind.values():
@@ -55,7 +55,7 @@ def _thin(points: list, n: int) -> list:
 
 def _episode_entry(row: dict[str, Any], trace: dict[str, Any] | None) -> dict[str, Any]:
     e: dict[str, Any] = {"m": [row[k] for _, k in METRICS],
-                         "kind": failure_kind(row, trace.get("start_distance") if trace else None)}
+                         "kind": failure_kind(row, start_distance(row, trace))}
     if trace:
         e["path"] = [[p[0], p[2], p[3]] for p in trace["path"]]  # x, z, distance to goal
         e["steps"] = trace["steps"]

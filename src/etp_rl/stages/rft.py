@@ -25,9 +25,17 @@ from etp_rl.runtime.distributed import average_gradients, broadcast_module, shar
 from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
 from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
 
-__all__ = ["run"]
+__all__ = ["run", "temperature_at"]
 
 log = logging.getLogger(__name__)
+
+
+def temperature_at(it: int, num_iters: int, start: float, end: float | None) -> float:
+    """Sampling temperature of iteration ``it`` (0-based): ``start`` throughout, or linear from ``start`` at the
+    first iteration to ``end`` at the last."""
+    if end is None or num_iters == 1:
+        return start
+    return start + (end - start) * it / (num_iters - 1)
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -68,6 +76,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                disable=not ctx.is_main)
     for it in bar:
         t0 = time.perf_counter()
+        actor[0].temperature = temperature_at(it, r.num_iters, r.temperature, r.temperature_end)  # PlannerPolicy
         # --- collect: G rollouts of each episode, in one batch [B = groups*G, T]
         planner.train()
         group_ids = torch.arange(it * r.num_groups, (it + 1) * r.num_groups)[ctx.rank * num_groups:][:num_groups]
@@ -105,6 +114,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                "train/spl": float(batch["next", "metrics", "spl"][done].mean()),
                "train/frac_reward_zero_std": float(advantage.frac_reward_zero_std),
                "train/grad_norm": float(grad_norm), "train/lr": scheduler.get_last_lr()[0],
+               "train/temperature": actor[0].temperature,
                "train/steps": int(valid.sum()), "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0,
                **{f"train/{k}": v for k, v in mean_stat.items()}}
         # --- evaluate + checkpoint

@@ -1,0 +1,3 @@
+# @package rft
+# The paper's Table III "Sample Dropout" switch: dropout on while sampling the group rollouts.
+dropout_in_sampling: true
