@@ -8,7 +8,8 @@ Per seed (``{S}`` in ``--pretrain`` is the seed): DAgger (``sft=improved``, 400 
 unless ``<out>/seed<S>/sft`` holds it, then ``stage=rft`` for ``--iters`` iterations keeping every checkpoint,
 then ``stage=eval`` (``eval.num_episodes=-1``: the whole split) of the DAgger start, of the RFT checkpoints at
 ``--eval-at`` iterations and of the val_seen-selected best, and the shuffled-instruction control of the best.
-Runs are resumable: a finished step (its ``metrics.json`` / ``best.pt``) is not redone.
+``--world env=r2r_graph`` runs every stage on the MP3D graphs instead of the house world. Runs are resumable: a
+finished step (its ``metrics.json`` / ``best.pt``) is not redone.
 
 Writes ``<out>/budget.md``: ``etp_rl.compare`` (ΔSR, ΔSPL, ΔnDTW paired against DAgger) and ``etp_rl.failures``
 tables, and ``<out>/budget.png``: training reward, sampled success and val_seen greedy SR / SPL against rollouts.
@@ -37,30 +38,32 @@ SFT = ["sft=improved", "sft.num_iters=400", "sft.num_envs=8", "sft.eval_every=20
 RFT = ["rft=improved", "rft.num_groups=4", "rft.eval_episodes=150", "rft.optim.lr=5e-5", "rft.joint_update=true"]
 
 
-def _eval(d: Path, ckpt: Path, seed: int, *extra: str) -> None:
+def _eval(d: Path, ckpt: Path, seed: int, world: list[str], *extra: str) -> None:
     if not (d / "metrics.json").exists():
-        _train(["stage=eval", f"init_from={ckpt}", f"seed={seed}", "num_threads=1", "eval.num_episodes=-1",
+        _train(["stage=eval", f"init_from={ckpt}", f"seed={seed}", "num_threads=1", *world, "eval.num_episodes=-1",
                 "eval.num_pictures=0", f"hydra.run.dir={d}", *extra], d / "log.txt")
 
 
 def run_seed(seed: int, out: Path, pretrain: str, iters: int, eval_every: int, eval_at: list[int],
-             rft_extra: list[str], pool: ThreadPoolExecutor) -> None:
+             rft_extra: list[str], world: list[str], pool: ThreadPoolExecutor) -> None:
     d = out / f"seed{seed}"
-    common = ["num_threads=1", f"seed={seed}"]
+    common = ["num_threads=1", f"seed={seed}", *world]
     if not (d / "sft" / "checkpoints" / "best.pt").exists() or not (d / "sft" / "curves.png").exists():
         _train(["stage=sft", f"init_from={pretrain.format(S=seed)}", *common, *SFT, f"hydra.run.dir={d / 'sft'}"],
                d / "sft" / "log.txt")
-    evals = [pool.submit(_eval, d / "eval_sft", d / "sft", seed)]
+    evals = [pool.submit(_eval, d / "eval_sft", d / "sft", seed, world)]
     rft = d / "rft"
     if not (rft / "curves.png").exists():
         _train(["stage=rft", f"init_from={d / 'sft'}", *common, *RFT, f"rft.num_iters={iters}",
                 f"rft.eval_every={eval_every}", f"keep_checkpoints={iters // eval_every + 1}", *rft_extra,
                 f"hydra.run.dir={rft}"], rft / "log.txt")
     for it in eval_at:
-        evals.append(pool.submit(_eval, d / f"eval_rft_{it}", rft / "checkpoints" / f"ckpt_{it}.pt", seed))
-    evals.append(pool.submit(_eval, d / "eval_rft_best", rft, seed))
-    evals.append(pool.submit(_eval, d / "eval_rft_best_shuffled", rft, seed, "eval.shuffle_instructions=true"))
-    evals.append(pool.submit(_eval, d / "eval_sft_shuffled", d / "sft", seed, "eval.shuffle_instructions=true"))
+        evals.append(pool.submit(_eval, d / f"eval_rft_{it}", rft / "checkpoints" / f"ckpt_{it}.pt", seed, world))
+    evals.append(pool.submit(_eval, d / "eval_rft_best", rft, seed, world))
+    evals.append(pool.submit(_eval, d / "eval_rft_best_shuffled", rft, seed, world,
+                             "eval.shuffle_instructions=true"))
+    evals.append(pool.submit(_eval, d / "eval_sft_shuffled", d / "sft", seed, world,
+                             "eval.shuffle_instructions=true"))
     for f in evals:
         f.result()
 
@@ -112,13 +115,15 @@ def main() -> int:
     ap.add_argument("--iters", type=int, default=400)
     ap.add_argument("--eval-every", type=int, default=25)
     ap.add_argument("--eval-at", type=int, nargs="+", default=[100, 200, 400])
+    ap.add_argument("--world", nargs="*", default=[],
+                    help="overrides for every stage, e.g. env=r2r_graph (default: the house world)")
     ap.add_argument("--collect", action="store_true", help="only write the tables and the figure")
     ap.add_argument("overrides", nargs="*", help="extra stage=rft overrides (after --)")
     a = ap.parse_args()
     if not a.collect:
         with ThreadPoolExecutor(a.workers) as evals, ThreadPoolExecutor(len(a.seeds)) as seeds:
             futs = [seeds.submit(run_seed, s, a.out, a.pretrain, a.iters, a.eval_every, a.eval_at, a.overrides,
-                                 evals) for s in a.seeds]
+                                 a.world, evals) for s in a.seeds]
             for f in futs:
                 f.result()
     G = 8 * next(int(o.split("=")[1]) for o in RFT if o.startswith("rft.num_groups="))
