@@ -6,10 +6,10 @@ several budgets evaluated on every val_unseen episode, paired against the start;
 
 Per seed (``{S}`` in ``--pretrain`` is the seed): DAgger (``sft=improved``, 400 iterations, the README recipe)
 unless ``<out>/seed<S>/sft`` holds it, then ``stage=rft`` for ``--iters`` iterations keeping every checkpoint,
-then ``stage=eval`` (``eval.num_episodes=-1``: the whole split) of the DAgger start, of the RFT checkpoints at
-``--eval-at`` iterations and of the val_seen-selected best, and the shuffled-instruction control of the best.
-``--world env=r2r_graph`` runs every stage on the MP3D graphs instead of the house world. Runs are resumable: a
-finished step (its ``metrics.json`` / ``best.pt``) is not redone.
+then ``stage=eval`` (``--eval-episodes``, default -1: the whole split) of the DAgger start, of the RFT
+checkpoints at ``--eval-at`` iterations and of the val_seen-selected best, and the shuffled-instruction control
+of the best. ``--world env=r2r_graph`` runs every stage on the MP3D graphs instead of the house world. Runs are
+resumable: a finished step (its ``metrics.json`` / ``best.pt``) is not redone.
 
 Writes ``<out>/budget.md``: ``etp_rl.compare`` (ΔSR, ΔSPL, ΔnDTW paired against DAgger) and ``etp_rl.failures``
 tables, and ``<out>/budget.png``: training reward, sampled success and val_seen greedy SR / SPL against rollouts.
@@ -39,8 +39,9 @@ RFT = ["rft=improved", "rft.num_groups=4", "rft.eval_episodes=150", "rft.optim.l
 
 
 def _eval(d: Path, ckpt: Path, seed: int, world: list[str], *extra: str) -> None:
+    """``world``: the every-stage overrides, ``eval.num_episodes`` included."""
     if not (d / "metrics.json").exists():
-        _train(["stage=eval", f"init_from={ckpt}", f"seed={seed}", "num_threads=1", *world, "eval.num_episodes=-1",
+        _train(["stage=eval", f"init_from={ckpt}", f"seed={seed}", "num_threads=1", *world,
                 "eval.num_pictures=0", f"hydra.run.dir={d}", *extra], d / "log.txt")
 
 
@@ -117,13 +118,16 @@ def main() -> int:
     ap.add_argument("--eval-at", type=int, nargs="+", default=[100, 200, 400])
     ap.add_argument("--world", nargs="*", default=[],
                     help="overrides for every stage, e.g. env=r2r_graph (default: the house world)")
+    ap.add_argument("--eval-episodes", type=int, default=-1,
+                    help="val_unseen episodes per evaluation (-1: all)")
     ap.add_argument("--collect", action="store_true", help="only write the tables and the figure")
     ap.add_argument("overrides", nargs="*", help="extra stage=rft overrides (after --)")
     a = ap.parse_args()
+    world = [*a.world, f"eval.num_episodes={a.eval_episodes}"]  # eval.* is read by stage=eval only
     if not a.collect:
         with ThreadPoolExecutor(a.workers) as evals, ThreadPoolExecutor(len(a.seeds)) as seeds:
             futs = [seeds.submit(run_seed, s, a.out, a.pretrain, a.iters, a.eval_every, a.eval_at, a.overrides,
-                                 a.world, evals) for s in a.seeds]
+                                 world, evals) for s in a.seeds]
             for f in futs:
                 f.result()
     G = 8 * next(int(o.split("=")[1]) for o in RFT if o.startswith("rft.num_groups="))

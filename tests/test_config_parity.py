@@ -57,5 +57,19 @@ def test_grpo_ablation_flips_one_setting_of_the_recipe(ablation, expected):
     assert changed == {k for k in expected if base.rft[k] != expected[k]}
 
 
+def test_improved_long_is_the_measured_recipe():
+    """``rft=improved_long`` composes to exactly the overrides of the runs in benchmarks/README.md §1d (plus
+    ``select_metric=last``: best.pt is their final checkpoint), and a command-line ``reward=`` still wins."""
+    recipe = ["rft=improved", "rft.num_groups=4", "rft.eval_episodes=150", "rft.optim.lr=5e-5",
+              "rft.joint_update=true", "rft.num_iters=800", "rft.eval_every=50", "rft.temperature=0.5",
+              "reward=success_only", "rft.select_metric=last"]
+    with initialize_config_module(version_base=None, config_module="etp_rl.conf"):
+        preset = compose("config", overrides=["stage=rft", "rft=improved_long"])
+        spelled = compose("config", overrides=["stage=rft", *recipe])
+        other = compose("config", overrides=["stage=rft", "rft=improved_long", "reward=reference"])
+    assert preset == spelled
+    assert preset.env.reward.name == "success" and other.env.reward.name == "r2r"
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

@@ -66,9 +66,9 @@ def test_sft_resume_equals_uninterrupted_run(pretrained, tmp_path, monkeypatch):
 
 
 def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
-    cfg = box_cfg("rft", tmp_path, "rft.num_iters=2", "rft.group_size=4", "rft.num_groups=2", "rft.eval_every=2",
+    cfg = box_cfg("rft", tmp_path, "rft.num_iters=2", "rft.group_size=4", "rft.num_groups=2", "rft.eval_every=1",
                   "rft.eval_episodes=4", "rft.update_epochs=2", "rft.temperature=2", "rft.temperature_end=1",
-                  f"init_from={pretrained}")
+                  "rft.select_metric=last", f"init_from={pretrained}")
     run_stage(cfg)
     pre = load_checkpoint(pretrained / "checkpoints" / "best.pt")["model"]
     post = load_checkpoint(tmp_path / "checkpoints" / "ckpt_2.pt")["model"]
@@ -77,6 +77,7 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     rows = read_jsonl(tmp_path / "metrics.jsonl")
     assert {"train/reward", "train/clip_fraction", "train/kl_to_ref", "eval/success", "eval/spl"} <= set(rows[-1])
     assert [r["train/temperature"] for r in rows] == [2.0, 1.0]  # the "+ Temperature Scaling" schedule, 2 -> 1
+    assert load_checkpoint(tmp_path / "checkpoints" / "best.pt")["iteration"] == 2  # select_metric=last
 
 
 def test_temperature_schedule_is_linear_from_start_to_end():

@@ -73,8 +73,8 @@ SELECT_TERMS = ("sr", "spl", "ndtw", "sdtw", "osr", "success", "oracle_success")
 
 
 def select_metric(v: Any) -> str | None:
-    ok = isinstance(v, str) and v and all(t in SELECT_TERMS for t in v.split("+"))
-    return None if ok else "metric names joined by '+', each one of " + " | ".join(SELECT_TERMS)
+    ok = isinstance(v, str) and v and (v == "last" or all(t in SELECT_TERMS for t in v.split("+")))
+    return None if ok else "last, or metric names joined by '+', each one of " + " | ".join(SELECT_TERMS)
 
 
 def betas(v: Any) -> str | None:

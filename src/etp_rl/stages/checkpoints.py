@@ -129,8 +129,9 @@ def _set_aside(path: Path) -> None:
 def evaluate_and_checkpoint(checkpoints: StageCheckpoints, iteration: int, eval_env: TopoNavEnv,
                             policy: TensorDictModuleBase, select_metric: str) -> dict[str, float]:
     """Evaluate ``policy`` greedily on every episode of ``eval_env``, score it with ``select_metric`` and
-    checkpoint ``iteration`` (``best.pt`` on a new best); returns the ``eval/*`` log entries."""
+    checkpoint ``iteration`` (``best.pt`` on a new best; ``"last"``: always); returns the ``eval/*`` log entries."""
     summary, _ = evaluate(eval_env, policy, progress=False)
-    score = selection_score(summary, select_metric)
+    # "last": no selection, best.pt follows the newest checkpoint (the evaluation is still logged)
+    score = float(iteration) if select_metric == "last" else selection_score(summary, select_metric)
     checkpoints.save(iteration, score)
     return {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
