@@ -6,8 +6,10 @@ defaults:
   - pretrain: default
   - sft: default
   - rft: default
-  - reward: null  # reward=<preset> replaces env.reward (conf/reward: reference, sr3, success_only, ne_clipped); after rft, so it wins over an rft preset's reward
-  - grpo_ablation: null  # grpo_ablation=<switch> flips one of the paper's Table III GRPO settings on top of rft (conf/grpo_ablation)
+  # reward=<preset> replaces env.reward (conf/reward: reference, sr3, success_only, ne_clipped); it comes after
+  # rft, so it wins over an rft preset's reward
+  - reward: null
+  - grpo_ablation: null  # <switch>: one of the paper's Table III GRPO settings on top of rft (conf/grpo_ablation)
   - eval: default
   - _self_
 

@@ -135,8 +135,8 @@ RULES: dict[str, Mapping[str, Any]] = {
     },
     "rft": {
         "num_iters": integer(1), "group_size": integer(1), "num_groups": integer(1), "update_epochs": integer(1),
-        "temperature": number(0, lo_open=True),
-        "temperature_end": optional(number(0, lo_open=True)), "dropout_in_sampling": boolean, "dropout_in_frozen": boolean,
+        "temperature": number(0, lo_open=True), "temperature_end": optional(number(0, lo_open=True)),
+        "dropout_in_sampling": boolean, "dropout_in_frozen": boolean,
         "trainable": nonempty_list, "rollout_grad_reduce": one_of("sum", "mean"), "train_subset": SUBSET,
         "joint_update": boolean,
         "eval_every": integer(1), "eval_split": text, "eval_episodes": count_or_all, "select_metric": select_metric,
