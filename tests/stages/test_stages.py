@@ -77,7 +77,11 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     rows = read_jsonl(tmp_path / "metrics.jsonl")
     assert {"train/reward", "train/clip_fraction", "train/kl_to_ref", "eval/success", "eval/spl"} <= set(rows[-1])
     assert [r["train/temperature"] for r in rows] == [2.0, 1.0]  # the "+ Temperature Scaling" schedule, 2 -> 1
-    assert load_checkpoint(tmp_path / "checkpoints" / "best.pt")["iteration"] == 2  # select_metric=last
+    best = load_checkpoint(tmp_path / "checkpoints" / "best.pt")
+    assert best["iteration"] == 2  # select_metric=last: best.pt is the newest checkpoint, whatever it scored
+    # ... and eval/score stays the default SR + SPL, the best score that of the newest checkpoint
+    assert [r["eval/score"] for r in rows] == pytest.approx([r["eval/success"] + r["eval/spl"] for r in rows])
+    assert best["best_score"] == pytest.approx(rows[-1]["eval/score"])
 
 
 def test_temperature_schedule_is_linear_from_start_to_end():

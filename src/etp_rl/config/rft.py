@@ -84,7 +84,7 @@ class RFTConfig:
     eval_episodes: int = 40
     select_metric: str = "sr+spl"
     """best.pt = the checkpoint with the highest score: metric names joined by "+" (sr, spl, ndtw, sdtw, osr), or
-    "last" (no selection: best.pt is the newest checkpoint)."""
+    "last" (no selection: best.pt is the newest checkpoint; eval/score is still SR + SPL)."""
     loss: GRPOLossConfig = field(default_factory=GRPOLossConfig)
     advantage: AdvantageConfig = field(default_factory=AdvantageConfig)
     optim: OptimConfig = field(

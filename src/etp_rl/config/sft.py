@@ -39,7 +39,8 @@ class SFTConfig:
     eval_episodes: int = 40
     select_metric: str = "sr+spl"
     """best.pt = the checkpoint with the highest score: metric names joined by "+" (sr+spl R2R-style, ndtw+sdtw
-    RxR-style; terms sr, spl, ndtw, sdtw, osr), or "last" (no selection: best.pt is the newest checkpoint)."""
+    RxR-style; terms sr, spl, ndtw, sdtw, osr), or "last" (no selection: best.pt is the newest checkpoint;
+    eval/score is still SR + SPL)."""
     optim: OptimConfig = field(
         default_factory=lambda: OptimConfig(lr=2e-4, warmup_steps=5, decay="constant", min_lr_ratio=1.0)
     )

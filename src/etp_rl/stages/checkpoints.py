@@ -30,6 +30,8 @@ from etp_rl.stages.common import RunContext, evaluate, load_planner_weights, sel
 
 __all__ = ["StageCheckpoints", "resume_or_init", "evaluate_and_checkpoint"]
 
+DEFAULT_SELECT_METRIC = "sr+spl"  # the score logged as eval/score when select_metric="last" selects nothing
+
 log = logging.getLogger(__name__)
 
 
@@ -59,10 +61,11 @@ class StageCheckpoints:
             out[name] = obj.get_state() if isinstance(obj, torch.Generator) else obj.state_dict()
         return out
 
-    def save(self, iteration: int, score: float) -> bool:
-        """Write ``ckpt_<iteration>.pt`` (and ``best.pt`` when ``score`` beats the best so far), then drop the
-        old ``ckpt_*.pt``. Returns whether the score improved."""
-        improved = score > self.best
+    def save(self, iteration: int, score: float, *, always_best: bool = False) -> bool:
+        """Write ``ckpt_<iteration>.pt`` (and ``best.pt`` when ``score`` beats the best so far, or always with
+        ``always_best``: then ``best`` is the newest checkpoint's score), then drop the old ``ckpt_*.pt``.
+        Returns whether ``best.pt`` was written."""
+        improved = always_best or score > self.best
         if improved:
             self.best = score
         if self.writer:
@@ -129,9 +132,12 @@ def _set_aside(path: Path) -> None:
 def evaluate_and_checkpoint(checkpoints: StageCheckpoints, iteration: int, eval_env: TopoNavEnv,
                             policy: TensorDictModuleBase, select_metric: str) -> dict[str, float]:
     """Evaluate ``policy`` greedily on every episode of ``eval_env``, score it with ``select_metric`` and
-    checkpoint ``iteration`` (``best.pt`` on a new best; ``"last"``: always); returns the ``eval/*`` log entries."""
+    checkpoint ``iteration`` (``best.pt`` on a new best); returns the ``eval/*`` log entries.
+
+    ``"last"`` selects nothing: ``best.pt`` is always the newest checkpoint, and ``eval/score`` is still the
+    default SR + SPL, so that logs and sweep tables compare across selection settings."""
     summary, _ = evaluate(eval_env, policy, progress=False)
-    # "last": no selection, best.pt follows the newest checkpoint (the evaluation is still logged)
-    score = float(iteration) if select_metric == "last" else selection_score(summary, select_metric)
-    checkpoints.save(iteration, score)
+    last = select_metric == "last"
+    score = selection_score(summary, DEFAULT_SELECT_METRIC if last else select_metric)
+    checkpoints.save(iteration, score, always_best=last)
     return {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
