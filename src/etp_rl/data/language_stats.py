@@ -1,17 +1,22 @@
 """Vocabulary and phrasing statistics of an instruction set, with one tokenizer (lower-case words).
 
     python -m etp_rl.data.language_stats envs/house_r2rlang/r2r/train/train.json.gz
+    python -m etp_rl.data.language_stats --sample 3000 <data root>/r2r/R2R_train.json   # at equal size
 
-Distinct words, distinct word trigrams (within an instruction), trigrams per instruction (distinct trigrams /
-instructions) and words per instruction; the tokenizer is ``re.findall(r"[a-z]+", text.lower())``, the one
-the house world generator writes its vocabularies with.
+Distinct words (and those seen at least twice: people's once-only words are mostly typos), distinct word
+trigrams (within an instruction), trigrams per instruction (distinct trigrams / instructions) and words per
+instruction; the tokenizer is ``re.findall(r"[a-z]+", text.lower())``, the one the house world generator
+writes its vocabularies with. Distinct counts grow with the number of instructions, so compare sets of one
+size (``--sample``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import random
 import re
+from collections import Counter
 from collections.abc import Iterable
 
 __all__ = ["language_stats", "main"]
@@ -20,9 +25,10 @@ _WORD = re.compile(r"[a-z]+")
 
 
 def language_stats(texts: Iterable[str]) -> dict:
-    """``instructions``, ``distinct_words``, ``distinct_trigrams``, ``trigrams_per_instruction``,
-    ``words_mean``, ``words_p5``/``words_p95`` and the share of instructions with 20-35 words."""
-    vocab: set[str] = set()
+    """``instructions``, ``distinct_words``, ``words_seen_twice``/``_5_times``, ``distinct_trigrams``,
+    ``trigrams_per_instruction``, ``words_mean``, ``words_p5``/``words_p95`` and the share of instructions with
+    20-35 words."""
+    vocab: Counter = Counter()
     tri: set[tuple[str, str, str]] = set()
     lens: list[int] = []
     for t in texts:
@@ -34,7 +40,9 @@ def language_stats(texts: Iterable[str]) -> dict:
     if not n:
         return {"instructions": 0}
     s = sorted(lens)
-    return {"instructions": n, "distinct_words": len(vocab), "distinct_trigrams": len(tri),
+    return {"instructions": n, "distinct_words": len(vocab),
+            "words_seen_twice": sum(c >= 2 for c in vocab.values()),
+            "words_seen_5_times": sum(c >= 5 for c in vocab.values()), "distinct_trigrams": len(tri),
             "trigrams_per_instruction": round(len(tri) / n, 2), "words_mean": round(sum(lens) / n, 1),
             "words_p5": s[int(0.05 * (n - 1))], "words_p95": s[int(0.95 * (n - 1))],
             "share_20_35_words": round(sum(20 <= x <= 35 for x in lens) / n, 3)}
@@ -43,7 +51,12 @@ def language_stats(texts: Iterable[str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("files", nargs="+", help="R2R-CE episode files (.json.gz) or R2R json files")
+    ap.add_argument("--sample", type=int, default=None, metavar="N",
+                    help="statistics of N instructions drawn at random (without replacement) from each file")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample")
     args = ap.parse_args(argv)
+    if args.sample is not None and args.sample < 1:
+        ap.error(f"--sample must be a positive number of instructions, got {args.sample}")
     from etp_rl.data.vlnce_files import load_episodes
 
     for f in args.files:
@@ -52,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             with open(f) as fh:
                 texts = [t for e in json.load(fh) for t in e["instructions"]]
+        if args.sample is not None:
+            if args.sample > len(texts):
+                ap.error(f"--sample {args.sample}: {f} holds only {len(texts)} instructions")
+            texts = random.Random(args.seed).sample(texts, args.sample)
         print(json.dumps({"file": f, **language_stats(texts)}))
     return 0
 
