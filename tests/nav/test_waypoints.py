@@ -111,6 +111,15 @@ def test_learned_predictor_roundtrip_and_candidates(tmp_path):
         LearnedWaypointPredictor.load(tmp_path / "missing.pt")
 
 
+def test_learned_predictor_defaults_to_the_worlds_own_weights():
+    from etp_rl.nav.waypoints.learned import LearnedWaypointPredictor
+
+    assert LearnedWaypointPredictor.load(None).net.rows > 0  # envs/house_default/waypoint_predictor.pt
+    # a world without its own weights says so (no silent use of another world's predictor)
+    with pytest.raises(FileNotFoundError, match=r"house_r2rlang/waypoint_predictor\.pt.*--world house_r2rlang"):
+        LearnedWaypointPredictor.load(None, world="house_r2rlang")
+
+
 @pytest.mark.parametrize("shape", [(32, 64, 64), (5, 32, 32), (3, 24, 40), (2, 8, 8)])
 def test_free_range_kernel_bit_equal_to_torch(shape):
     """The fused numba free-range pass equals the eager-torch reference bit for bit, incl. pixels exactly at

@@ -104,7 +104,7 @@ def _predictor(cfg: EnvConfig):
     if w.predictor == "learned":
         from etp_rl.nav.waypoints.learned import LearnedWaypointPredictor  # noqa: PLC0415
 
-        return LearnedWaypointPredictor.load(w.checkpoint)
+        return LearnedWaypointPredictor.load(w.checkpoint, world=cfg.world)
     if w.predictor == "graph_oracle":
         from etp_rl.nav.graph_oracle import GraphOracleWaypoints  # noqa: PLC0415
 

@@ -70,15 +70,17 @@ class LearnedWaypointPredictor:
         self.nms_sigma = (7.0, nms_angle_halfwidth)
 
     @classmethod
-    def load(cls, path: str | Path | None, **kw) -> LearnedWaypointPredictor:
+    def load(cls, path: str | Path | None, *, world: str = "house_default", **kw) -> LearnedWaypointPredictor:
+        """Weights from ``path``; ``None``: the house world's own, ``envs/<world>/waypoint_predictor.pt``."""
         if path is None:
             from etp_rl.paths import envs_root  # noqa: PLC0415
 
-            path = envs_root() / "house_default" / "waypoint_predictor.pt"
+            path = envs_root() / world / "waypoint_predictor.pt"
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: no learned waypoint checkpoint; train one with "
-                                    "`python -m etp_rl.nav.train_waypoints --out {path}`")
+            raise FileNotFoundError(f"{path}: no learned waypoint checkpoint; train one with `python -m "
+                                    f"etp_rl.nav.train_waypoints --world {world} --out {path}`, or name another "
+                                    "world's with env.waypoints.checkpoint=...")
         ck = torch.load(path, map_location="cpu")
         net = WaypointNet(**ck["net_kwargs"])
         net.load_state_dict(ck["state_dict"])
