@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from etp_rl.compare import main, paired_table, parse_runs
+from etp_rl.compare import main, paired_differences, paired_table, parse_runs
 
 
 def _eval(d, success):
@@ -39,3 +39,16 @@ def test_mismatched_episodes_are_refused(tmp_path, capsys):
         paired_table(parse_runs([f"a={a}"]), ["success", "spl"])
     assert main(["--runs", f"a={a}", f"b={tmp_path / 'missing'}", "--metrics", "success"]) == 1
     assert "episodes.jsonl" in capsys.readouterr().err
+
+
+def test_plot_draws_the_paired_differences(tmp_path, capsys):
+    a = [_eval(tmp_path / f"a{s}", x) for s, x in enumerate(([0, 1, 0, 1], [1, 1, 0, 0]))]
+    b = [_eval(tmp_path / f"b{s}", x) for s, x in enumerate(([1, 1, 1, 1], [1, 1, 0, 1]))]
+    tokens = [f"base={a[0]}", str(a[1]), f"new={b[0]}", str(b[1])]
+    d = paired_differences(parse_runs(tokens), ["success"])["new"]["success"]
+    assert d["mean"] == pytest.approx(0.375) and d["per_seed"] == pytest.approx([0.5, 0.25])
+    out = tmp_path / "fig" / "delta.png"
+    assert main(["--runs", *tokens, "--metrics", "success", "--plot", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figure: {out}" in capsys.readouterr().out
+    assert main(["--runs", f"base={a[0]}", "--metrics", "success", "--plot", str(tmp_path / "x.png")]) == 1
+    assert "--plot needs a run beside the baseline" in capsys.readouterr().err

@@ -8,7 +8,8 @@ Each ``--runs`` entry is ``NAME=DIR [DIR ...]`` (the shell expands the braces in
 a ``stage=eval`` folder with ``episodes.jsonl``. The first entry is the baseline. For each metric the table gives
 the mean ± sample std over seeds, and for the other rows the paired difference to the baseline: the mean over all
 (seed, episode) pairs ± its standard error (episode sampling only; the seed spread is the ± of the first
-column), and the difference per seed. Rows must cover the same episodes, seed by seed.
+column), and the difference per seed. Rows must cover the same episodes, seed by seed. ``--plot FILE.png`` also
+draws the paired differences, one panel per metric (± one standard error, and a dot per seed).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from etp_rl.runtime import read_jsonl
 
-__all__ = ["load_episodes", "main", "paired_table", "parse_runs"]
+__all__ = ["load_episodes", "main", "paired_differences", "paired_plot", "paired_table", "parse_runs"]
 
 
 def load_episodes(run: Path) -> dict[int, dict]:
@@ -47,8 +48,8 @@ def parse_runs(tokens: list[str]) -> dict[str, list[Path]]:
     return runs
 
 
-def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
-    """Markdown table of per-seed means and paired differences to the first run."""
+def _load_checked(runs: dict[str, list[Path]], metrics: list[str]) -> dict[str, list[dict[int, dict]]]:
+    """Every run's episodes, per seed; the same seeds and episodes as the first run, with every metric."""
     loaded = {name: [load_episodes(d) for d in dirs] for name, dirs in runs.items()}
     base_name, base = next(iter(loaded.items()))
     for name, seeds in loaded.items():
@@ -62,6 +63,41 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
             if missing:
                 have = sorted(k for k in first if k not in ("dataset_index", "episode_id", "scene_id"))
                 raise ValueError(f"{name}, seed #{s}: no metric {missing}; the episodes have {have}")
+    return loaded
+
+
+def _diffs(seeds: list[dict[int, dict]], base: list[dict[int, dict]], metric: str) -> list[np.ndarray]:
+    """Per seed, the per-episode differences ``run - baseline`` of ``metric``."""
+    return [np.array([eps[k][metric] - base_eps[k][metric] for k in base_eps]) for eps, base_eps in zip(seeds, base)]
+
+
+def _mean_se(diffs: list[np.ndarray]) -> tuple[float, float]:
+    pooled = np.concatenate(diffs)
+    return float(pooled.mean()), float(pooled.std(ddof=1) / np.sqrt(len(pooled)))
+
+
+def paired_differences(runs: dict[str, list[Path]], metrics: list[str]) -> dict[str, dict[str, dict]]:
+    """``{run: {metric: {"mean", "se", "per_seed"}}}`` for every run but the baseline: the paired difference to
+    the first run over all (seed, episode) pairs, its standard error and the mean difference of each seed."""
+    loaded = _load_checked(runs, metrics)
+    base_name, base = next(iter(loaded.items()))
+    out: dict[str, dict[str, dict]] = {}
+    for name, seeds in loaded.items():
+        if name == base_name:
+            continue
+        out[name] = {}
+        for m in metrics:
+            diffs = _diffs(seeds, base, m)
+            mean, se = _mean_se(diffs)
+            out[name][m] = {"mean": mean, "se": se, "per_seed": [float(d.mean()) for d in diffs]}
+    return out
+
+
+def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
+    """Markdown table of per-seed means and paired differences to the first run."""
+    loaded = _load_checked(runs, metrics)
+    base_name = next(iter(loaded))
+    deltas = paired_differences(runs, metrics)
     head = ["run"] + [f"{m} (mean ± std over seeds)" for m in metrics]
     head += [f"Δ{m} vs {base_name} (± s.e.; per seed)" for m in metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -75,21 +111,59 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
             if name == base_name:
                 cells.append("")
                 continue
-            diffs = [np.array([eps[k][m] - base_eps[k][m] for k in base_eps]) for eps, base_eps in zip(seeds, base)]
-            pooled = np.concatenate(diffs)
-            se = pooled.std(ddof=1) / np.sqrt(len(pooled))
-            cells.append(f"{pooled.mean():+.3f} ± {se:.3f}; " + " / ".join(f"{d.mean():+.3f}" for d in diffs))
+            d = deltas[name][m]
+            cells.append(f"{d['mean']:+.3f} ± {d['se']:.3f}; " + " / ".join(f"{x:+.3f}" for x in d["per_seed"]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> Path:
+    """Draw the paired differences to the first run (PNG): one panel per metric, one row per run, the mean ±
+    one standard error and a dot per seed."""
+    import matplotlib  # noqa: PLC0415  (only for --plot)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    deltas = paired_differences(runs, metrics)
+    base_name = next(iter(runs))
+    names = list(deltas)
+    y = np.arange(len(names))[::-1]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics) + 1.2, 0.45 * len(names) + 1.3),
+                             sharey=True, squeeze=False)
+    for ax, m in zip(axes[0], metrics):
+        for yi, name in zip(y, names):
+            d = deltas[name][m]
+            ax.errorbar(d["mean"], yi, xerr=d["se"], fmt="o", color="C0", capsize=3, ms=5)
+            ax.plot(d["per_seed"], [yi] * len(d["per_seed"]), "|", color="grey", ms=9)
+        ax.axvline(0.0, color="grey", lw=0.8)
+        ax.set_title(f"Δ{m} vs {base_name}")
+        ax.grid(axis="x", alpha=0.3)
+    axes[0][0].set_yticks(y, names)
+    fig.text(0.99, 0.01, "paired over (seed, episode); bar: ± 1 s.e.; |: a seed", ha="right", va="bottom",
+             fontsize=7, color="grey")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m etp_rl.compare", description=__doc__.split("\n")[0])
     p.add_argument("--runs", nargs="+", required=True, help="NAME=DIR [DIR ...], one DIR per seed; first = baseline")
     p.add_argument("--metrics", nargs="+", default=["success", "spl", "ndtw"])
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                   help="also draw the paired differences to the baseline into this PNG")
     a = p.parse_args(argv)
     try:
-        print(paired_table(parse_runs(a.runs), a.metrics))
+        runs = parse_runs(a.runs)
+        if a.plot is not None and len(runs) < 2:
+            raise ValueError("--plot needs a run beside the baseline")
+        print(paired_table(runs, a.metrics))
+        if a.plot is not None:
+            print(f"figure: {paired_plot(runs, a.metrics, a.plot)}")
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
