@@ -120,10 +120,7 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
 def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> Path:
     """Draw the paired differences to the first run (PNG): one panel per metric, one row per run, the mean ±
     one standard error and a dot per seed."""
-    import matplotlib  # noqa: PLC0415  (only for --plot)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    from etp_rl.runtime.plots import plt, save_figure  # noqa: PLC0415  (only for --plot; the Agg backend)
 
     deltas = paired_differences(runs, metrics)
     base_name = next(iter(runs))
@@ -142,12 +139,7 @@ def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> P
     axes[0][0].set_yticks(y, names)
     fig.text(0.99, 0.01, "paired over (seed, episode); bar: ± 1 s.e.; |: a seed", ha="right", va="bottom",
              fontsize=7, color="grey")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def main(argv: list[str] | None = None) -> int:
