@@ -9,7 +9,7 @@ import pytest
 from etp_rl.data.speakers import ClauseSpeaker, LandmarkMention, PathDescription, PathSegment
 from etp_rl.data.speakers.clause_speaker import object_words, room_words
 from etp_rl.data.speakers.faithfulness import check_instruction
-from etp_rl.data.speakers.r2r_words import words
+from etp_rl.data.speakers.r2r_words import turns_around, words
 from etp_rl.paths import data_root
 
 _CATS = (("couch", "green", "living room"), ("bed", "blue", "bedroom"), ("sink", "white", "kitchen"),
@@ -72,9 +72,16 @@ _DESC = PathDescription((PathSegment("bedroom", "left", 1.6, 2.0, False),
     ("Stop by the green couch.", 1),  # not the stop landmark
     ("Go up the stairs.", 1), ("Take the second door.", 1), ("Walk past the white door.", 1),
     ("Turn around.", 1), ("Go through the doorway.", 0), ("Stop right there.", 0),
+    ("Turn of around.", 1), ("Once you exit turn all the way around.", 1),  # turn-arounds with words between
+    ("Turn left around the corner.", 0),  # a left turn, not a turn-around
 ])
 def test_checker_catches_each_false_word(text, bad):
     assert len(check_instruction(text, _DESC)) == bad, check_instruction(text, _DESC)
+
+
+def test_turn_around_phrases():
+    toks = "turn of around then turn left around the corner and turn all the way around".split()
+    assert [i for i in range(len(toks)) if turns_around(toks, i)] == [2, 14]
 
 
 def test_door_words_need_crossings():

@@ -56,5 +56,24 @@ def test_cli_writes_file_and_stats(tmp_path):
         make_speaker("prevalent")
 
 
+def test_clause_speaker_on_the_followed_path_is_faithful_and_playable(tmp_path):
+    """``--speaker r2r_clauses --walk gt --with-gt``: R2R-worded texts for the same val_unseen paths, 0 checker
+    violations, and a dataset folder that ``load_split`` (``env.dataset=<folder>``) reads with its GT."""
+    from etp_rl.data.vlnce_files import load_episodes, load_split
+    from etp_rl.stages.reinstruct import main
+
+    src_file = envs_root() / "house_default" / "r2r" / "val_unseen" / "val_unseen.json.gz"
+    out = tmp_path / "clauses" / "val_unseen" / "val_unseen.json.gz"
+    st = main(["--episodes", str(src_file), "--out", str(out), "--limit", "4", "--speaker", "r2r_clauses",
+               "--walk", "gt", "--with-gt"])
+    assert st["faithfulness_violations"] == 0 and st["episodes"] == 4
+    src = load_episodes(src_file).episodes[:4]
+    split = load_split(tmp_path / "clauses", "val_unseen")  # the GT of exactly the 4 episodes
+    assert [e.episode_id for e in split.episodes] == [e.episode_id for e in src] and split.gt is not None
+    for a, b in zip(src, split.episodes):
+        assert (a.reference_path, a.goals) == (b.reference_path, b.goals)
+        assert b.instruction.instruction_text != a.instruction.instruction_text
+
+
 if __name__ == "__main__":
     pytest.main([__file__])

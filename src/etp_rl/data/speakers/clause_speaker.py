@@ -18,7 +18,7 @@ import numpy as np
 
 from .clause_bank import dir_role, load_bank
 from .description import LandmarkMention, PathDescription, PathSegment
-from .r2r_words import DOOR_WORDS, OBJECT_PHRASES, PLURAL_OBJECTS, ROOM_PHRASES
+from .r2r_words import DOOR_WORDS, OBJECT_PHRASES, PLURAL_OBJECTS, ROOM_PHRASES, turns_around
 
 __all__ = ["ClauseSpeaker", "object_words", "room_words"]
 
@@ -75,7 +75,7 @@ def _turn_ok(text: str, turn: str | None, has_dir: bool) -> bool:
     w = set(toks)
     if "u" in w:  # "make a u turn"
         return t == "around" and not has_dir
-    if any(a in ("turn", "turning", "turns") and b == "around" for a, b in zip(toks, toks[1:])) and not has_dir:
+    if any(turns_around(toks, i) for i in range(len(toks))) and not has_dir:
         return t == "around"
     if has_dir:
         if t in ("straight", "around"):

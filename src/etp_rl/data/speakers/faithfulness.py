@@ -29,6 +29,7 @@ from .r2r_words import (
     UNUSABLE,
     is_adverbial_right,
     match_phrases,
+    turns_around,
     words,
 )
 
@@ -106,7 +107,7 @@ def check_instruction(text: str, desc: PathDescription) -> list[str]:
                         out.append(f"no object named here is on the {w} ({clause!r})")
                 elif w not in sides:
                     out.append(f"the path never turns {w} ({clause!r})")
-            elif w == "around" and i and toks[i - 1] in ("turn", "turning") and "around" not in turns and \
+            elif w == "around" and turns_around(toks, i) and "around" not in turns and \
                     not {"left", "right"} & set(toks):  # "make a left turn around the corner" is a left turn
                 out.append(f"the path has no turn around ({clause!r})")
             elif w == "u" and toks[i + 1:i + 2] == ["turn"] and "around" not in turns:

@@ -21,6 +21,7 @@ __all__ = [
     "UNUSABLE",
     "is_adverbial_right",
     "match_phrases",
+    "turns_around",
     "words",
 ]
 
@@ -145,6 +146,17 @@ def is_adverbial_right(toks: list[str], i: int) -> bool:
                                                      "immediate", "immediately", "far", "and")
     if w == "left":
         return prev in ("have", "you've", "having", "you", "just", "ve") and nxt == "the"
+    return False
+
+
+def turns_around(toks: list[str], i: int) -> bool:
+    """``toks[i] == "around"`` ends a turn-around phrase: "turn around", and with up to three words between,
+    "turn of around", "turn all the way around"; not "turn left around the corner" (a side or a corner)."""
+    if toks[i] != "around":
+        return False
+    for j in range(max(0, i - 4), i):
+        if toks[j] in ("turn", "turning", "turns") and not set(toks[j + 1:i]) & {"left", "right", "{DIR}", "corner"}:
+            return True
     return False
 
 
