@@ -68,7 +68,8 @@ def _load_checked(runs: dict[str, list[Path]], metrics: list[str]) -> dict[str, 
 
 def _diffs(seeds: list[dict[int, dict]], base: list[dict[int, dict]], metric: str) -> list[np.ndarray]:
     """Per seed, the per-episode differences ``run - baseline`` of ``metric``."""
-    return [np.array([eps[k][metric] - base_eps[k][metric] for k in base_eps]) for eps, base_eps in zip(seeds, base)]
+    return [np.array([eps[k][metric] - base_eps[k][metric] for k in base_eps])
+            for eps, base_eps in zip(seeds, base)]
 
 
 def _mean_se(diffs: list[np.ndarray]) -> tuple[float, float]:
@@ -76,10 +77,8 @@ def _mean_se(diffs: list[np.ndarray]) -> tuple[float, float]:
     return float(pooled.mean()), float(pooled.std(ddof=1) / np.sqrt(len(pooled)))
 
 
-def paired_differences(runs: dict[str, list[Path]], metrics: list[str]) -> dict[str, dict[str, dict]]:
-    """``{run: {metric: {"mean", "se", "per_seed"}}}`` for every run but the baseline: the paired difference to
-    the first run over all (seed, episode) pairs, its standard error and the mean difference of each seed."""
-    loaded = _load_checked(runs, metrics)
+def _differences(loaded: dict[str, list[dict[int, dict]]], metrics: list[str]) -> dict[str, dict[str, dict]]:
+    """The paired differences of every loaded run but the first (see :func:`paired_differences`)."""
     base_name, base = next(iter(loaded.items()))
     out: dict[str, dict[str, dict]] = {}
     for name, seeds in loaded.items():
@@ -93,11 +92,15 @@ def paired_differences(runs: dict[str, list[Path]], metrics: list[str]) -> dict[
     return out
 
 
-def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
-    """Markdown table of per-seed means and paired differences to the first run."""
-    loaded = _load_checked(runs, metrics)
+def paired_differences(runs: dict[str, list[Path]], metrics: list[str]) -> dict[str, dict[str, dict]]:
+    """``{run: {metric: {"mean", "se", "per_seed"}}}`` for every run but the baseline: the paired difference
+    to the first run over all (seed, episode) pairs, its standard error and the mean difference of each seed."""
+    return _differences(_load_checked(runs, metrics), metrics)
+
+
+def _table(loaded: dict[str, list[dict[int, dict]]], deltas: dict[str, dict[str, dict]],
+           metrics: list[str]) -> str:
     base_name = next(iter(loaded))
-    deltas = paired_differences(runs, metrics)
     head = ["run"] + [f"{m} (mean ± std over seeds)" for m in metrics]
     head += [f"Δ{m} vs {base_name} (± s.e.; per seed)" for m in metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -112,18 +115,21 @@ def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
                 cells.append("")
                 continue
             d = deltas[name][m]
-            cells.append(f"{d['mean']:+.3f} ± {d['se']:.3f}; " + " / ".join(f"{x:+.3f}" for x in d["per_seed"]))
+            per_seed = " / ".join(f"{x:+.3f}" for x in d["per_seed"])
+            cells.append(f"{d['mean']:+.3f} ± {d['se']:.3f}; {per_seed}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> Path:
-    """Draw the paired differences to the first run (PNG): one panel per metric, one row per run, the mean ±
-    one standard error and a dot per seed."""
+def paired_table(runs: dict[str, list[Path]], metrics: list[str]) -> str:
+    """Markdown table of per-seed means and paired differences to the first run."""
+    loaded = _load_checked(runs, metrics)
+    return _table(loaded, _differences(loaded, metrics), metrics)
+
+
+def _plot(deltas: dict[str, dict[str, dict]], base_name: str, metrics: list[str], out: Path) -> Path:
     from etp_rl.runtime.plots import plt, save_figure  # noqa: PLC0415  (only for --plot; the Agg backend)
 
-    deltas = paired_differences(runs, metrics)
-    base_name = next(iter(runs))
     names = list(deltas)
     y = np.arange(len(names))[::-1]
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics) + 1.2, 0.45 * len(names) + 1.3),
@@ -142,6 +148,12 @@ def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> P
     return save_figure(fig, out)
 
 
+def paired_plot(runs: dict[str, list[Path]], metrics: list[str], out: Path) -> Path:
+    """Draw the paired differences to the first run (PNG): one panel per metric, one row per run, the mean ±
+    one standard error and a dot per seed."""
+    return _plot(paired_differences(runs, metrics), next(iter(runs)), metrics, out)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m etp_rl.compare", description=__doc__.split("\n")[0])
     p.add_argument("--runs", nargs="+", required=True, help="NAME=DIR [DIR ...], one DIR per seed; first = baseline")
@@ -153,9 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         runs = parse_runs(a.runs)
         if a.plot is not None and len(runs) < 2:
             raise ValueError("--plot needs a run beside the baseline")
-        print(paired_table(runs, a.metrics))
+        loaded = _load_checked(runs, a.metrics)  # read once for the table and the figure
+        deltas = _differences(loaded, a.metrics)
+        print(_table(loaded, deltas, a.metrics))
         if a.plot is not None:
-            print(f"figure: {paired_plot(runs, a.metrics, a.plot)}")
+            print(f"figure: {_plot(deltas, next(iter(runs)), a.metrics, a.plot)}")
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -1,4 +1,4 @@
-"""``StageCheckpoints.save``: ``best.pt`` follows the best score, or the newest checkpoint with ``always_best``."""
+"""``StageCheckpoints.save``: best.pt follows the best score, or the newest checkpoint with always_best."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from etp_rl.stages.common import RunContext
 
 
 def _saves(tmp_path, scores, **kw):
-    ckpts = StageCheckpoints(RunContext(run_dir=tmp_path, resume=False, keep_checkpoints=10), "rft", model=torch.nn.Linear(1, 1))
+    ctx = RunContext(run_dir=tmp_path, resume=False, keep_checkpoints=10)
+    ckpts = StageCheckpoints(ctx, "rft", model=torch.nn.Linear(1, 1))
     written = [ckpts.save(i + 1, s, **kw) for i, s in enumerate(scores)]
     return written, load_checkpoint(tmp_path / "checkpoints" / "best.pt"), ckpts.best
 
