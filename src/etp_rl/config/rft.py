@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .optim import OptimConfig
+from .sft import SCORE_METRIC
 
 __all__ = ["RFTConfig", "GRPOLossConfig", "AdvantageConfig"]
 
@@ -82,7 +83,7 @@ class RFTConfig:
     eval_every: int = 5
     eval_split: str = "val_seen"
     eval_episodes: int = 40
-    select_metric: str = "sr+spl"
+    select_metric: str = SCORE_METRIC
     """best.pt = the checkpoint with the highest score: metric names joined by "+" (sr, spl, ndtw, sdtw, osr), or
     "last" (no selection: best.pt is the newest checkpoint; eval/score is still SR + SPL)."""
     loss: GRPOLossConfig = field(default_factory=GRPOLossConfig)

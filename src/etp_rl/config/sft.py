@@ -6,6 +6,9 @@ from dataclasses import dataclass, field
 
 from .optim import OptimConfig
 
+SCORE_METRIC = "sr+spl"
+"""The default select_metric, and the score logged as eval/score when select_metric="last" selects nothing."""
+
 __all__ = ["SFTConfig"]
 
 
@@ -37,7 +40,7 @@ class SFTConfig:
     eval_split: str = "val_seen"
     """Checkpoint selection split (reference swept val_unseen: not copied)."""
     eval_episodes: int = 40
-    select_metric: str = "sr+spl"
+    select_metric: str = SCORE_METRIC
     """best.pt = the checkpoint with the highest score: metric names joined by "+" (sr+spl R2R-style, ndtw+sdtw
     RxR-style; terms sr, spl, ndtw, sdtw, osr), or "last" (no selection: best.pt is the newest checkpoint;
     eval/score is still SR + SPL)."""

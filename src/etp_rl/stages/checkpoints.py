@@ -21,6 +21,7 @@ from omegaconf import DictConfig
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
+from etp_rl.config.sft import SCORE_METRIC
 from etp_rl.envs import TopoNavEnv
 from etp_rl.runtime import (
     CheckpointError, iteration_checkpoints, load_checkpoint, prune_checkpoints, rng_state, save_checkpoint,
@@ -29,8 +30,6 @@ from etp_rl.runtime import (
 from etp_rl.stages.common import RunContext, evaluate, load_planner_weights, selection_score
 
 __all__ = ["StageCheckpoints", "resume_or_init", "evaluate_and_checkpoint"]
-
-DEFAULT_SELECT_METRIC = "sr+spl"  # the score logged as eval/score when select_metric="last" selects nothing
 
 log = logging.getLogger(__name__)
 
@@ -138,6 +137,6 @@ def evaluate_and_checkpoint(checkpoints: StageCheckpoints, iteration: int, eval_
     default SR + SPL, so that logs and sweep tables compare across selection settings."""
     summary, _ = evaluate(eval_env, policy, progress=False)
     last = select_metric == "last"
-    score = selection_score(summary, DEFAULT_SELECT_METRIC if last else select_metric)
+    score = selection_score(summary, SCORE_METRIC if last else select_metric)
     checkpoints.save(iteration, score, always_best=last)
     return {f"eval/{k}": v for k, v in summary.items()} | {"eval/score": score}
