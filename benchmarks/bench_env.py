@@ -1,6 +1,6 @@
 """TopoNavEnv benchmarks: trivial policies on a split, and env speed (steps/s, time split, collectors, memory).
 
-    python benchmarks/bench_env.py policies --split val_unseen --num-envs 16
+    python benchmarks/bench_env.py policies --split val_unseen --num-envs 16 [--world house_r2rlang]
     python benchmarks/bench_env.py speed --num-envs 8 32 --steps 30 [--renderers numba torch]
     python benchmarks/bench_env.py collectors --num-envs 8 --frames 512
 
@@ -75,8 +75,8 @@ def mean(rs, k):
 def cmd_policies(a) -> None:
     rows = {}
     for name in a.policies:
-        env = make_env({"split": a.split, "num_envs": a.num_envs, "schedule": "sequential", "back_algo": a.back_algo},
-                       max_episodes=a.max_episodes)
+        env = make_env({"world": a.world, "split": a.split, "num_envs": a.num_envs, "schedule": "sequential",
+                        "back_algo": a.back_algo}, max_episodes=a.max_episodes)
         t = time.perf_counter()
         rs = play_split(env, policy_fn(name))
         dt = time.perf_counter() - t
@@ -224,6 +224,7 @@ def _workers(cfg, pol, frames) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mode", choices=["policies", "speed", "collectors"])
+    p.add_argument("--world", default="house_default", help="house world of the policies mode")
     p.add_argument("--split", default="val_unseen")
     p.add_argument("--num-envs", type=int, nargs="+", default=[16])
     p.add_argument("--steps", type=int, default=30)
