@@ -30,3 +30,14 @@ def test_sample_is_seeded_and_checked(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--sample", "11", str(f)])
     assert "holds only 10 instructions" in capsys.readouterr().err
+
+
+def test_goal_room_named_reads_r2r_room_words():
+    from etp_rl.data.language_stats import goal_room_named
+
+    pairs = [("Walk into the washroom and stop.", "bathroom"),  # an R2R synonym names the room
+             ("Walk into room. That's where you'll stop.", "bathroom"),  # no room word
+             ("Leave the kitchen and wait in the bedroom.", "bedroom"),
+             ("Leave the bedroom and wait in the kitchen.", "dining room")]  # names rooms, not the goal
+    assert goal_room_named(pairs) == 0.5
+    assert goal_room_named([]) == 0.0

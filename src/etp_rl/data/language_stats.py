@@ -7,7 +7,8 @@ Distinct words (and those seen at least twice: people's once-only words are most
 trigrams (within an instruction), trigrams per instruction (distinct trigrams / instructions) and words per
 instruction; the tokenizer is ``re.findall(r"[a-z]+", text.lower())``, the one the house world generator
 writes its vocabularies with. Distinct counts grow with the number of instructions, so compare sets of one
-size (``--sample``).
+size (``--sample``). For house-world episode files (their ``info.rooms`` lists the rooms of the path) it also
+reports ``goal_room_named``: the share of instructions that name the path's final room.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import re
 from collections import Counter
 from collections.abc import Iterable
 
-__all__ = ["language_stats", "main"]
+__all__ = ["goal_room_named", "language_stats", "main"]
 
 _WORD = re.compile(r"[a-z]+")
 
@@ -48,6 +49,15 @@ def language_stats(texts: Iterable[str]) -> dict:
             "share_20_35_words": round(sum(20 <= x <= 35 for x in lens) / n, 3)}
 
 
+def goal_room_named(pairs: Iterable[tuple[str, str]]) -> float:
+    """Share of ``(instruction, goal room type)`` pairs whose instruction names the goal room with one of the R2R
+    room phrases (``r2r_words.ROOM_PHRASES``: "washroom" names a bathroom)."""
+    from etp_rl.data.speakers.r2r_words import ROOM_PHRASES, match_phrases, words
+
+    hits = [room in {ROOM_PHRASES[m[2]] for m in match_phrases(words(text), ROOM_PHRASES)} for text, room in pairs]
+    return round(sum(hits) / len(hits), 3) if hits else 0.0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("files", nargs="+", help="R2R-CE episode files (.json.gz) or R2R json files")
@@ -60,16 +70,24 @@ def main(argv: list[str] | None = None) -> int:
     from etp_rl.data.vlnce_files import load_episodes
 
     for f in args.files:
+        goals: list[str | None]
         if f.endswith(".json.gz"):
-            texts = [e.instruction.instruction_text for e in load_episodes(f).episodes]
+            eps = load_episodes(f).episodes
+            texts = [e.instruction.instruction_text for e in eps]
+            goals = [(e.info or {}).get("rooms", [None])[-1] for e in eps]
         else:
             with open(f) as fh:
                 texts = [t for e in json.load(fh) for t in e["instructions"]]
+            goals = [None] * len(texts)
         if args.sample is not None:
             if args.sample > len(texts):
                 ap.error(f"--sample {args.sample}: {f} holds only {len(texts)} instructions")
-            texts = random.Random(args.seed).sample(texts, args.sample)
-        print(json.dumps({"file": f, **language_stats(texts)}))
+            idx = random.Random(args.seed).sample(range(len(texts)), args.sample)
+            texts, goals = [texts[i] for i in idx], [goals[i] for i in idx]
+        out = {"file": f, **language_stats(texts)}
+        if texts and all(g is not None for g in goals):
+            out["goal_room_named"] = goal_room_named(zip(texts, goals))
+        print(json.dumps(out))
     return 0
 
 
