@@ -8,7 +8,7 @@ import pytest
 
 from etp_rl.data.speakers import ClauseSpeaker, LandmarkMention, PathDescription, PathSegment
 from etp_rl.data.speakers.clause_speaker import object_words, room_words
-from etp_rl.data.speakers.faithfulness import check_instruction
+from etp_rl.data.speakers.faithfulness import check_instruction, count_violations
 from etp_rl.data.speakers.r2r_words import turns_around, words
 from etp_rl.paths import data_root
 
@@ -77,6 +77,13 @@ _DESC = PathDescription((PathSegment("bedroom", "left", 1.6, 2.0, False),
 ])
 def test_checker_catches_each_false_word(text, bad):
     assert len(check_instruction(text, _DESC)) == bad, check_instruction(text, _DESC)
+
+
+def test_count_violations_sums_over_pairs():
+    texts = ["Turn right and walk out of the bedroom.", "Walk past the red couch on your right.", "Stop right there."]
+    assert count_violations(texts, [_DESC] * 3) == 1 + 2
+    with pytest.raises(ValueError):  # unpaired input is an error, not a silent truncation
+        count_violations(texts, [_DESC])
 
 
 def test_turn_around_phrases():

@@ -33,7 +33,7 @@ from etp_rl.data.speakers import (
     HallucinationConfig,
     RxRLikeSpeaker,
 )
-from etp_rl.data.speakers.faithfulness import check_instruction
+from etp_rl.data.speakers.faithfulness import count_violations
 
 __all__ = ["SPEAKERS", "make_speaker", "reinstruct", "main"]
 
@@ -59,7 +59,7 @@ def make_speaker(kind: str, seed: int = 0, cfg: HallucinationConfig | None = Non
 def reinstruct(episodes: Sequence[VLNEpisode], sim, speaker, *, seed: int = 0, task_id: int | None = None,
                gt: dict[str, GTTrajectory] | None = None) -> tuple[list[VLNEpisode], dict]:
     """New instructions for ``episodes`` (same paths) and the summed counts: hallucinations (hallucinating
-    speaker) or ``faithfulness_violations`` (clause speaker, ``check_instruction`` against the description).
+    speaker) or ``faithfulness_violations`` (clause speaker, ``count_violations`` against the description).
 
     The rng of each episode is seeded by ``(seed, episode index)``, so a subset re-run gives the same texts.
     With ``gt`` (``str(episode_id)`` -> GT), the walk described is the episode's GT locations (the followed
@@ -88,8 +88,8 @@ def reinstruct(episodes: Sequence[VLNEpisode], sim, speaker, *, seed: int = 0, t
         else:
             text = speaker.speak(desc, rng)
         if isinstance(speaker, ClauseSpeaker):
-            totals["faithfulness_violations"] = totals.get("faithfulness_violations", 0) + len(
-                check_instruction(text, desc))
+            totals["faithfulness_violations"] = totals.get("faithfulness_violations", 0) + count_violations(
+                [text], [desc])
         out.append(dataclasses.replace(e, instruction=Instruction(text), task_id=task))
     return out, totals
 

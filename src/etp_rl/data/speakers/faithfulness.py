@@ -16,6 +16,8 @@ and knows nothing of the speaker that wrote it. Per clause:
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from .clause_bank import split_clauses
 from .description import PathDescription
 from .r2r_words import (
@@ -33,7 +35,7 @@ from .r2r_words import (
     words,
 )
 
-__all__ = ["check_instruction"]
+__all__ = ["check_instruction", "count_violations"]
 
 _EXIT = ("exit", "exiting", "leave", "leaving", "out")
 _STOP = ("stop", "wait", "halt", "stand", "pause")  # as clause_bank's stop type
@@ -117,3 +119,8 @@ def check_instruction(text: str, desc: PathDescription) -> list[str]:
                 out.append(f"{w!r} names something the path does not have ({clause!r})")
             i += 1
     return out
+
+
+def count_violations(texts: Iterable[str], descs: Iterable[PathDescription]) -> int:
+    """Total violations over paired instructions and path descriptions (0: every instruction is faithful)."""
+    return sum(len(check_instruction(t, d)) for t, d in zip(texts, descs, strict=True))

@@ -24,7 +24,7 @@ import torch
 
 from etp_rl.data.episode import Instruction, VLNEpisode
 from etp_rl.data.speakers import ClauseSpeaker, ConciseSpeaker, RxRLikeSpeaker
-from etp_rl.data.speakers.faithfulness import check_instruction
+from etp_rl.data.speakers.faithfulness import count_violations
 from etp_rl.data.vlnce_files import save_episodes, save_gt
 from etp_rl.sim.base import SimSettings
 from etp_rl.sim.house.episode_sampler import draw_r2r, draw_rxr, follow_paths, make_episodes
@@ -113,8 +113,8 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
                 gts = follow_paths(sim, sid, drafts)
                 eps, gt, descs = make_episodes(sim, drafts, gts, speaker, rng, next_id, rxr_ids=style == "rxr")
                 if isinstance(speaker, ClauseSpeaker):
-                    violations[split] = violations.get(split, 0) + sum(
-                        len(check_instruction(e.instruction.instruction_text, d)) for e, d in zip(eps, descs))
+                    violations[split] = violations.get(split, 0) + count_violations(
+                        [e.instruction.instruction_text for e in eps], descs)
                 next_id += len(eps)
                 eps_all += eps
                 gt_all.update(gt)
