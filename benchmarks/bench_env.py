@@ -2,6 +2,8 @@
 
     python benchmarks/bench_env.py policies --split val_unseen --num-envs 16 [--world house_r2rlang]
     python benchmarks/bench_env.py speed --num-envs 8 32 --steps 30 [--renderers numba torch]
+    python benchmarks/bench_env.py speed --num-envs 32 --encoders efficientnet_lite0 \
+        --perception efficientnet_input_size=64 efficientnet_bf16=true efficientnet_channels_last=true
     python benchmarks/bench_env.py collectors --num-envs 8 --frames 512
 
 High-level steps/s counts agent decisions (B x batched env steps) per wall second. Torch runs one thread
@@ -16,6 +18,7 @@ import os
 import time
 
 import torch
+import yaml
 
 torch.set_num_threads(1)
 
@@ -136,7 +139,8 @@ def cmd_speed(a) -> None:
     for enc in a.encoders:
         for B in a.num_envs:
             for ren in a.renderers:  # side by side: the same episodes and seed with each renderer
-                env = sampled_env({"split": a.split, "num_envs": B, "perception": {"rgb_encoder": enc},
+                perception = {"rgb_encoder": enc, **a.perception}
+                env = sampled_env({"split": a.split, "num_envs": B, "perception": perception,
                                    "sim": {"renderer": ren}})
                 dt, tm, nbytes = time_env(env, a.steps, policy_fn("random"))
                 sps = a.steps * B / dt
@@ -234,8 +238,11 @@ def main() -> None:
     p.add_argument("--max-episodes", type=int, default=-1, help="first N episodes of the split (-1: all)")
     p.add_argument("--policies", nargs="+", default=["expert", "stop", "random", "forward"])
     p.add_argument("--encoders", nargs="+", default=["fast", "efficientnet_lite0"])
+    p.add_argument("--perception", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="env.perception overrides of the speed mode, e.g. efficientnet_bf16=true")
     p.add_argument("--renderers", nargs="+", default=["numba"], help="house renderers for speed: numba torch")
     a = p.parse_args()
+    a.perception = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.perception)}
     if a.mode == "policies":
         a.num_envs = a.num_envs[0]
     {"policies": cmd_policies, "speed": cmd_speed, "collectors": cmd_collectors}[a.mode](a)

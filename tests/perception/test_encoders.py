@@ -58,6 +58,39 @@ def test_efficientnet_has_pretrained_weights_and_runs():
     assert rgb.shape == (1, 12, 96)
 
 
+def test_efficientnet_layout_and_bf16_keep_the_features():
+    rgb = _views(k=1).rgb[0, :4]
+    ref = EfficientNetLite0Encoder(input_size=64)(rgb)
+    nhwc = EfficientNetLite0Encoder(input_size=64, channels_last=True)(rgb)
+    torch.testing.assert_close(nhwc, ref, atol=1e-4, rtol=1e-4)  # another layout, the same values
+    bf16 = EfficientNetLite0Encoder(input_size=64, bf16=True, channels_last=True)
+    assert next(bf16.net.parameters()).dtype == torch.bfloat16
+    out = bf16(rgb)
+    assert out.dtype == torch.float32 and not torch.equal(out, ref)
+    assert torch.nn.functional.cosine_similarity(out, ref, dim=-1).min() > 0.97
+    f = make_featurizer("efficientnet_lite0", rgb_dim=96, efficientnet_input_size=64, efficientnet_bf16=True)
+    assert f(None, torch.arange(1), _views(k=1))[0].dtype == torch.float32
+
+
+def test_featurizer_device():
+    views = _views(k=1)
+    cpu = make_featurizer("fast", rgb_dim=32, device="cpu")(None, torch.arange(1), views)[0]
+    torch.testing.assert_close(cpu, make_featurizer("fast", rgb_dim=32)(None, torch.arange(1), views)[0])
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA GPU"):
+            make_featurizer("fast", device="cuda")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_efficientnet_on_the_gpu_matches_the_cpu():
+    views = _views(k=2)
+    kw = {"rgb_dim": 96, "efficientnet_input_size": 64}
+    cpu = make_featurizer("efficientnet_lite0", **kw)(None, torch.arange(2), views)[0]
+    gpu = make_featurizer("efficientnet_lite0", device="cuda", **kw)(None, torch.arange(2), views)[0]
+    assert gpu.device.type == "cpu"  # features come back to the env's device
+    torch.testing.assert_close(gpu, cpu, atol=1e-3, rtol=1e-3)
+
+
 def test_unknown_encoder_raises():
     with pytest.raises(ValueError, match="rgb_encoder"):
         make_featurizer("resnet")

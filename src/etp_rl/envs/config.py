@@ -36,6 +36,12 @@ class PerceptionConfig:
     """Feature size Fr; null keeps EfficientNet's raw 1280-d output."""
     efficientnet_input_size: int = 224
     """Side the views are resized to before EfficientNet (224 = its training size)."""
+    efficientnet_bf16: bool = False
+    """Run EfficientNet on a bfloat16 copy of its weights (features within ~1e-2 cosine distance of fp32)."""
+    efficientnet_channels_last: bool = False
+    """NHWC memory layout for EfficientNet and its input (the same features, another layout)."""
+    device: str = "cpu"
+    """Where the RGB encoder runs: cpu | cuda | cuda:N (views go there, features come back to the CPU)."""
 
 
 @dataclass

@@ -173,6 +173,9 @@ def make_env(
     if feat is None:
         feat = make_featurizer(c.perception.rgb_encoder, rgb_dim=c.perception.rgb_dim,
                                efficientnet_input_size=c.perception.efficientnet_input_size,
+                               efficientnet_bf16=c.perception.efficientnet_bf16,
+                               efficientnet_channels_last=c.perception.efficientnet_channels_last,
+                               device=c.perception.device,
                                max_depth_m=c.sim.depth_max_m, seed=0)
     pred = _first(waypoint_predictor, parts.waypoint_predictor)
     if pred is None:

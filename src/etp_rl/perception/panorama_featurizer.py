@@ -19,12 +19,18 @@ class PanoramaFeaturizer:
     """Encodes a rendered panorama: ``views`` -> ``rgb_feats [K,12,Fr]``, ``depth_feats [K,12,Fd]``.
 
     ``chunk`` bounds the views sent through the RGB encoder at once (memory of EfficientNet at 224²).
+    ``device`` runs the RGB encoder there (``"cuda"``: views go to the GPU, features come back to the CPU);
+    the depth encoder, a pooling, stays on the CPU.
     """
 
     needs_views = True
 
-    def __init__(self, rgb_encoder: nn.Module, depth_encoder: nn.Module, chunk: int = 192) -> None:
-        self.rgb_encoder = rgb_encoder.eval()
+    def __init__(self, rgb_encoder: nn.Module, depth_encoder: nn.Module, chunk: int = 192,
+                 device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"env.perception.device={device!r} but torch sees no CUDA GPU; use 'cpu'")
+        self.rgb_encoder = rgb_encoder.eval().to(self.device)
         self.depth_encoder = depth_encoder.eval()
         self.rgb_dim = int(rgb_encoder.out_dim)
         self.depth_dim = int(depth_encoder.out_dim)
@@ -37,8 +43,8 @@ class PanoramaFeaturizer:
         if views is None:
             raise ValueError("PanoramaFeaturizer needs rendered views (the backend returned none)")
         k, nv = views.rgb.shape[:2]
-        rgb = views.rgb.flatten(0, 1)
-        rf = torch.cat([self.rgb_encoder(c) for c in rgb.split(self.chunk)], 0)
+        rgb = views.rgb.flatten(0, 1).to(self.device, non_blocking=True)
+        rf = torch.cat([self.rgb_encoder(c) for c in rgb.split(self.chunk)], 0).cpu()
         df = self.depth_encoder(views.depth.flatten(0, 1))
         return rf.view(k, nv, -1).float(), df.view(k, nv, -1).float()
 
@@ -48,6 +54,9 @@ def make_featurizer(
     *,
     rgb_dim: int | None = 128,
     efficientnet_input_size: int = 224,
+    efficientnet_bf16: bool = False,
+    efficientnet_channels_last: bool = False,
+    device: str = "cpu",
     depth_grid: int = 4,
     depth_bins: int = 16,
     max_depth_m: float = 10.0,
@@ -56,12 +65,14 @@ def make_featurizer(
     """Build the image featuriser from config values.
 
     ``rgb_dim`` None keeps EfficientNet's raw 1280-d features; otherwise a fixed projection to ``rgb_dim``.
+    ``device``: where the RGB encoder runs (``cpu``, ``cuda``, ``cuda:N``).
     """
     if rgb_encoder == "fast":
         rgb = FastRGBEncoder(out_dim=rgb_dim or 128, seed=seed)
     elif rgb_encoder == "efficientnet_lite0":
-        rgb = EfficientNetLite0Encoder(input_size=efficientnet_input_size, out_dim=rgb_dim, seed=seed)
+        rgb = EfficientNetLite0Encoder(input_size=efficientnet_input_size, out_dim=rgb_dim, seed=seed,
+                                       bf16=efficientnet_bf16, channels_last=efficientnet_channels_last)
     else:
         raise ValueError(f"unknown rgb_encoder {rgb_encoder!r}; choose 'fast' or 'efficientnet_lite0'")
     depth = PooledDepthEncoder(grid=depth_grid, bins=depth_bins, max_depth_m=max_depth_m)
-    return PanoramaFeaturizer(rgb, depth)
+    return PanoramaFeaturizer(rgb, depth, device=device)

@@ -32,6 +32,9 @@ perception:
   rgb_encoder: fast     # fast (fixed colour layout + histogram projection) | efficientnet_lite0 (ImageNet)
   rgb_dim: 128          # Fr; null keeps EfficientNet's 1280-d features
   efficientnet_input_size: 224
+  efficientnet_bf16: false           # EfficientNet on bfloat16 weights (benchmarks/bench_rgb_encoder.py)
+  efficientnet_channels_last: false  # NHWC layout for EfficientNet (the same features)
+  device: cpu                        # where the RGB encoder runs: cpu | cuda | cuda:N (views move there and back)
 waypoints:
   predictor: depth_geometric  # depth_geometric (no training) | learned (train with python -m etp_rl.nav.train_waypoints)
   checkpoint: null      # learned predictor weights; null = envs/<world>/waypoint_predictor.pt
