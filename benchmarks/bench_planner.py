@@ -115,7 +115,7 @@ def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
     B, N = td[NODE_MASK].shape
     Nv = td[RGB_FEATS].shape[1]
     dt = p.pano_encoder.rgb_linear.weight.dtype  # fp32, or bf16 for a bf16 copy of the planner
-    type_row = p.text_encoder.embeddings.token_type_embeddings.weight[1]
+    type_row = p.text_encoder.view_type_row()
     rows = []
     for b in range(B):
         am = td[ATTENTION_MASK][b]
@@ -124,6 +124,8 @@ def per_sample_logits(p: ETPPlanner, td) -> torch.Tensor:
         x = p.text_encoder.embeddings(td[INPUT_IDS][b : b + 1, :L], am[None, :L], task)
         for layer in p.text_encoder.layers:
             x = layer(x, None)
+        if p.text_encoder.proj is not None:  # a text encoder wider than the planner
+            x = p.text_encoder.proj(x)
         nm = td[NODE_MASK][b]
         feats = [x.new_zeros(x.shape[-1])]  # STOP
         toks = {}

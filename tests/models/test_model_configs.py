@@ -1,4 +1,4 @@
-"""tiny/base/paper YAML configs build, and their parameter counts (paper anchor 204.6M, issue 5)."""
+"""tiny/tiny_minilm/base/paper YAML configs build, and their parameter counts (paper anchor 204.6M, issue 5)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ CONF = Path(etp_rl.__file__).parent / "conf" / "model"
 
 def _count(name: str) -> tuple[PlannerConfig, dict[str, int]]:
     cfg = PlannerConfig.from_dict(OmegaConf.to_container(OmegaConf.load(CONF / f"{name}.yaml")))
-    assert name != "base" or cfg.pretrained_text == "minilm"
+    assert name not in ("base", "tiny_minilm") or cfg.pretrained_text == "minilm"
     cfg.pretrained_text = None  # counting only (meta tensors)
     with torch.device("meta"):
         p = ETPPlanner(cfg)
@@ -24,7 +24,7 @@ def _count(name: str) -> tuple[PlannerConfig, dict[str, int]]:
     return cfg, counts
 
 
-@pytest.mark.parametrize("name", ["tiny", "base", "paper"])
+@pytest.mark.parametrize("name", ["tiny", "tiny_minilm", "base", "paper"])
 def test_param_counts(name):
     cfg, counts = _count(name)
     total = sum(counts.values())
@@ -41,6 +41,13 @@ def test_param_counts(name):
         assert 80 < trainable / 1e6 < 82  # docs/reference.md §8.3: ≈ 81M trainable in RFT
     if name == "base":
         assert (cfg.hidden_size, cfg.num_text_layers) == (384, 6)  # all-MiniLM-L6-v2 shape
+    if name == "tiny_minilm":  # the tiny planner around the base planner's text encoder
+        base_cfg, base = _count("base")
+        tiny_cfg, tiny = _count("tiny")
+        assert (cfg.text_width, cfg.num_text_layers, cfg.hidden_size) == (384, 6, 64)
+        width_map = 384 * 64 + 64 + 2 * 64 + 64  # Linear + LN + the view-type row
+        assert counts["text"] == base["text"] + width_map
+        assert counts["pano"] + counts["dpft"] + counts["refine"] == tiny["pano"] + tiny["dpft"] + tiny["refine"]
 
 
 if __name__ == "__main__":

@@ -27,6 +27,14 @@ class PlannerConfig:
     """Pre-LN layers of the panorama encoder; reference 2."""
     num_dpft_layers: int = 2
     """DPFT cross-modal layers; reference 4."""
+    text_hidden_size: int | None = None
+    """Width of the text encoder; null = ``hidden_size``. When it differs, a Linear + LN maps the encoder's output
+    to ``hidden_size``, the panorama tokens get their own type row and the MLM head maps back to the
+    word-embedding width, so a small planner can read with a wider pretrained encoder (MiniLM: 384)."""
+    text_num_heads: int | None = None
+    """Attention heads of the text encoder; null = ``num_heads``."""
+    text_ffn_size: int | None = None
+    """FFN inner width of the text encoder; null = ``ffn_size``."""
     vocab_size: int = 30522
     """Word-embedding rows. 30522 = bert-base-uncased (the contract's ids); the reference used XLM-R (250002)."""
     max_position: int = 512
@@ -88,10 +96,26 @@ class PlannerConfig:
             raise ValueError(
                 f"model.hidden_size={self.hidden_size} must be divisible by model.num_heads={self.num_heads}"
             )
+        if self.text_width % self.text_heads:
+            raise ValueError(f"model.text_hidden_size={self.text_width} must be divisible by "
+                             f"model.text_num_heads={self.text_heads}")
         for f in ("dropout", "attn_dropout", "task_drop_prob"):
             v = getattr(self, f)
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"model.{f}={v} must be in [0, 1)")
+
+    @property
+    def text_width(self) -> int:
+        """The text encoder's width (``text_hidden_size``, else ``hidden_size``)."""
+        return self.text_hidden_size or self.hidden_size
+
+    @property
+    def text_heads(self) -> int:
+        return self.text_num_heads or self.num_heads
+
+    @property
+    def text_ffn(self) -> int:
+        return self.text_ffn_size or self.ffn_size
 
     @classmethod
     def from_dict(cls, cfg: Mapping[str, Any] | PlannerConfig) -> PlannerConfig:

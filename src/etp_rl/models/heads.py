@@ -59,9 +59,9 @@ class MLMHead(nn.Module):
 
     def __init__(self, cfg: PlannerConfig, word_embeddings: nn.Embedding):
         super().__init__()
-        H = cfg.hidden_size
-        self.dense = nn.Linear(H, H)
-        self.norm = nn.LayerNorm(H, eps=cfg.layer_norm_eps)
+        H, Ht = cfg.hidden_size, cfg.text_width  # from the planner's width to the word embeddings'
+        self.dense = nn.Linear(H, Ht)
+        self.norm = nn.LayerNorm(Ht, eps=cfg.layer_norm_eps)
         self.bias = nn.Parameter(torch.zeros(cfg.vocab_size))
         self._word = [word_embeddings]  # a list: tied weight, not a second registered submodule
 

@@ -188,7 +188,7 @@ class ETPPlanner(nn.Module):
                 f"node_mask has N={node_mask.shape[1]} but rgb_feats/ghost_obs give 1 + {Nv} + {Ng} nodes"
             )
         vis_real = node_mask[:, 1 : 1 + Nv]
-        type_row = self.text_encoder.embeddings.token_type_embeddings.weight[1]
+        type_row = self.text_encoder.view_type_row()
         with self._maybe_no_grad("pano"):
             wdt = self.pano_encoder.rgb_linear.weight.dtype  # bf16 on the bf16-inference path, else fp32
             rows = vis_real.reshape(-1).nonzero().squeeze(1)  # [R] flat (b, slot) of the real visited panoramas

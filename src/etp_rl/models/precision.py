@@ -42,7 +42,7 @@ from etp_rl.models.planner import PARTS, TEXT_EMBEDS, ETPPlanner
 
 __all__ = ["PrecisionPlanner", "updated_by"]
 
-_ALWAYS_CAST = ("text_encoder.embeddings.token_type_embeddings.weight",)
+_ALWAYS_CAST = ("text_encoder.embeddings.token_type_embeddings.weight", "text_encoder.view_type")
 """Used outside its part (the panorama tokens' type row), so cast even when ``text`` is unused."""
 
 
@@ -221,7 +221,8 @@ class PrecisionPlanner:
     def _pano_state(self, mode: str, device: torch.device) -> tuple:
         """What cached panorama embeddings depend on: the panorama encoder's weights and the type row it adds."""
         p = self.planner
-        weights = (*p.pano_encoder.parameters(), p.text_encoder.embeddings.token_type_embeddings.weight)
+        weights = (*p.pano_encoder.parameters(), p.text_encoder.embeddings.token_type_embeddings.weight,
+                   *([p.text_encoder.view_type] if p.text_encoder.proj is not None else []))
         return (p.pano_encoder.training, mode, weights, device)
 
     def _cached_panos(self, ids: torch.Tensor, encode, state: tuple) -> torch.Tensor:

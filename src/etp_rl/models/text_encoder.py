@@ -5,6 +5,10 @@ Embedding = word + position + token-type(0) + task (docs/reference.md §5.1), th
 embedding row 0 is the "no task" row (zeros, never trained); in training the whole task embedding of a sample is
 zeroed with probability ``task_drop_prob``. With task id 0 the encoder is exactly a BERT encoder, so it can be
 checked against ``transformers.BertModel``.
+
+With ``text_hidden_size`` != ``hidden_size`` the encoder runs at its own width and a Linear + LN maps its
+output to the planner's width; the panorama tokens then use the encoder's own ``view_type`` row (width
+``hidden_size``) instead of token-type row 1.
 """
 
 from __future__ import annotations
@@ -41,11 +45,11 @@ def task_drop_keep(batch: int, p: float, training: bool, device: torch.device) -
 
 
 class TextEmbeddings(nn.Module):
-    """word + position + type + task embeddings, LN, dropout. ``(ids [B,L], task [B]) -> [B,L,H]``."""
+    """word + position + type + task embeddings, LN, dropout. ``(ids [B,L], task [B]) -> [B,L,Ht]``."""
 
     def __init__(self, cfg: PlannerConfig):
         super().__init__()
-        H = cfg.hidden_size
+        H = cfg.text_width
         self.word_embeddings = nn.Embedding(cfg.vocab_size, H, padding_idx=0)
         self.position_embeddings = nn.Embedding(cfg.max_position, H)
         self.token_type_embeddings = nn.Embedding(cfg.type_vocab_size, H)
@@ -69,14 +73,24 @@ class TextEmbeddings(nn.Module):
 
 
 class TextEncoder(nn.Module):
-    """Text embeddings + ``num_text_layers`` BERT layers. ``forward(ids, mask, task) -> [B,L,H]``."""
+    """Text embeddings + ``num_text_layers`` BERT layers (+ the width map). ``forward(ids, mask, task) -> [B,L,H]``."""
 
     def __init__(self, cfg: PlannerConfig):
         super().__init__()
         self.embeddings = TextEmbeddings(cfg)
-        args = (cfg.hidden_size, cfg.num_heads, cfg.ffn_size, cfg.dropout, cfg.attn_dropout, cfg.layer_norm_eps)
+        args = (cfg.text_width, cfg.text_heads, cfg.text_ffn, cfg.dropout, cfg.attn_dropout, cfg.layer_norm_eps)
         self.layers = nn.ModuleList(BertLayer(*args) for _ in range(cfg.num_text_layers))
         self.packed = cfg.text_packing
+        self.proj: nn.Module | None = None
+        if cfg.text_width != cfg.hidden_size:  # a wider (pretrained) encoder in a smaller planner
+            self.proj = nn.Sequential(nn.Linear(cfg.text_width, cfg.hidden_size),
+                                      nn.LayerNorm(cfg.hidden_size, eps=cfg.layer_norm_eps))
+            self.view_type = nn.Parameter(torch.zeros(cfg.hidden_size))
+
+    def view_type_row(self) -> torch.Tensor:
+        """[H] type embedding added to every panorama view token: token-type row 1 (reference), or ``view_type``
+        when the encoder is wider than the planner."""
+        return self.embeddings.token_type_embeddings.weight[1] if self.proj is None else self.view_type
 
     def forward(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
                 packed: bool | None = None) -> torch.Tensor:
@@ -88,12 +102,12 @@ class TextEncoder(nn.Module):
         if not (self.packed if packed is None else packed):
             for layer in self.layers:
                 x = layer(x, mask)
-            return x
+            return x if self.proj is None else self.proj(x)
         pk = Packing(am)  # real-token rows, built once for all layers
         xp = pk.pack(x)
         for layer in self.layers:
             xp = layer.forward_packed(xp, pk, mask)
-        return pk.unpack(xp)
+        return pk.unpack(xp if self.proj is None else self.proj(xp))
 
 
 def resolve_pretrained_path(name: str) -> Path:

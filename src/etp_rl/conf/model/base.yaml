@@ -7,6 +7,9 @@ ffn_size: 1536           # as MiniLM
 num_text_layers: 6       # as MiniLM (initialised from it)
 num_pano_layers: 2       # reference
 num_dpft_layers: 4       # reference
+text_hidden_size: null   # text encoder width; null = hidden_size (see tiny_minilm.yaml)
+text_num_heads: null     # null = num_heads
+text_ffn_size: null      # null = ffn_size
 vocab_size: 30522        # bert-base-uncased ids (the contract's tokenizer)
 max_position: 512
 type_vocab_size: 2

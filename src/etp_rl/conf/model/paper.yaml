@@ -8,6 +8,9 @@ ffn_size: 3072           # reference
 num_text_layers: 12      # reference
 num_pano_layers: 2       # reference
 num_dpft_layers: 4       # reference
+text_hidden_size: null   # text encoder width; null = hidden_size (see tiny_minilm.yaml)
+text_num_heads: null     # null = num_heads
+text_ffn_size: null      # null = ffn_size
 vocab_size: 30522        # bert-base-uncased ids (the contract's tokenizer)
 max_position: 512
 type_vocab_size: 2

@@ -7,6 +7,9 @@ ffn_size: 256            # FFN inner width (paper 3072)
 num_text_layers: 2       # post-LN BERT layers of the text encoder (paper 12)
 num_pano_layers: 1       # pre-LN panorama layers (paper 2)
 num_dpft_layers: 2       # DPFT cross-modal layers (paper 4)
+text_hidden_size: null   # text encoder width; null = hidden_size (see tiny_minilm.yaml)
+text_num_heads: null     # null = num_heads
+text_ffn_size: null      # null = ffn_size
 vocab_size: 30522        # bert-base-uncased ids (the contract's tokenizer)
 max_position: 512
 type_vocab_size: 2
