@@ -6,7 +6,8 @@
 The views are real house renders: ``--batch`` agents at random navigable points of distinct ``house_default``
 train houses, one 12-view 64×64 panorama each (what one high-level env step encodes at B = ``--batch``). Each
 configuration (input side, fp32/bf16 weights, NCHW/NHWC layout) is timed as the best of ``--reps`` calls after
-a warm-up; ``env steps/s`` = images/s / (12 × batch), the ceiling that perception alone puts on the env.
+a warm-up; ``env steps/s`` = images/s / 12, high-level steps (agent decisions) per second as
+``bench_env.py`` counts them: the ceiling that perception alone puts on the env.
 Agreement: the mean and minimum cosine similarity of each view's 1280-d features against the fp32 NCHW
 features at the same input side (what bf16 / the layout change) and at 224 (what the smaller side changes).
 The fast fixed encoder (``FastRGBEncoder``) is timed on the same views for comparison.
@@ -84,8 +85,8 @@ def main() -> None:
         with torch.inference_mode():
             s, _ = time_call(fast, views, a.reps, device)
         rows.append({"encoder": "fast", "threads": threads, "images_per_s": per_step / s,
-                     "env_steps_per_s": 1 / s})
-        print(f"threads {threads}  fast encoder: {per_step / s:,.0f} img/s = {1 / s:,.1f} env steps/s", flush=True)
+                     "env_steps_per_s": a.batch / s})
+        print(f"threads {threads}  fast encoder: {per_step / s:,.0f} img/s = {a.batch / s:,.0f} env steps/s", flush=True)
         for size, bf16, cl in itertools.product(a.sizes, (False, True), (False, True)):
             enc = EfficientNetLite0Encoder(input_size=size, bf16=bf16, channels_last=cl).to(device)
             s, out = time_call(enc, views, a.reps, device)
@@ -94,11 +95,11 @@ def main() -> None:
             same = cosine(out, ref[size]) if size in ref else (float("nan"),) * 2
             at224 = cosine(out, ref[224]) if 224 in ref else (float("nan"),) * 2
             row = {"encoder": "efficientnet_lite0", "threads": threads, "input_size": size, "bf16": bf16,
-                   "channels_last": cl, "images_per_s": per_step / s, "env_steps_per_s": 1 / s,
+                   "channels_last": cl, "images_per_s": per_step / s, "env_steps_per_s": a.batch / s,
                    "cos_same_size_mean_min": same, "cos_224_mean_min": at224}
             rows.append(row)
             print(f"threads {threads}  {size:>3}²  {'bf16' if bf16 else 'fp32'}  {'NHWC' if cl else 'NCHW'}: "
-                  f"{per_step / s:8,.0f} img/s = {1 / s:6.2f} env steps/s   cos vs fp32 same size "
+                  f"{per_step / s:8,.0f} img/s = {a.batch / s:6.1f} env steps/s   cos vs fp32 same size "
                   f"{same[0]:.4f} (min {same[1]:.4f}), vs 224² {at224[0]:.4f} (min {at224[1]:.4f})", flush=True)
     info = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "device": str(device),
             "views_per_call": per_step, "load_after": os.getloadavg(), "rows": rows}
