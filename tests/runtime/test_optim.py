@@ -21,6 +21,28 @@ def test_no_decay_on_bias_and_layernorm():
         make_optimizer(nn.Linear(2, 2).requires_grad_(False), lr=1e-3)
 
 
+def test_lr_scale_by_longest_prefix_and_kept_by_the_schedule():
+    from etp_rl.runtime import make_scheduler
+
+    model = nn.ModuleDict({"enc": nn.ModuleDict({"layer": nn.Linear(4, 4), "proj": nn.Linear(4, 2)}),
+                           "head": nn.Linear(2, 1)})
+    opt = make_optimizer(model, lr=1e-3, weight_decay=0.01, lr_scale={"enc": 0.1, "enc.proj": 1.0})
+    lr = {id(p): g["lr"] for g in opt.param_groups for p in g["params"]}
+    wd = {id(p): g["weight_decay"] for g in opt.param_groups for p in g["params"]}
+    assert lr[id(model["enc"]["layer"].weight)] == pytest.approx(1e-4)
+    assert lr[id(model["enc"]["layer"].bias)] == pytest.approx(1e-4) and wd[id(model["enc"]["layer"].bias)] == 0.0
+    assert lr[id(model["enc"]["proj"].weight)] == lr[id(model["head"].weight)] == 1e-3
+    sched = make_scheduler(opt, warmup_steps=2, total_steps=10)
+    sched.step()  # warm-up step 2 of 2: every group at its own peak
+    assert sorted({g["lr"] for g in opt.param_groups}) == pytest.approx([1e-4, 1e-3])
+    plain = make_optimizer(model, lr=1e-3)
+    assert [len(g["params"]) for g in plain.param_groups] == [3, 3]  # no scale: the reference's two groups
+    with pytest.raises(ValueError, match="match no parameter"):
+        make_optimizer(model, lr=1e-3, lr_scale={"text_encoder": 0.1})
+    with pytest.raises(ValueError, match="must be > 0"):
+        make_optimizer(model, lr=1e-3, lr_scale={"enc": 0.0})
+
+
 def test_schedule_known_values():
     kw = dict(warmup_steps=4, total_steps=14)
     assert [lr_multiplier(s, **kw) for s in range(4)] == [0.25, 0.5, 0.75, 1.0]

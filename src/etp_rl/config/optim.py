@@ -23,6 +23,10 @@ class OptimConfig:
     """Final lr / peak lr."""
     max_grad_norm: float | None = None
     """Gradient-norm clip; null = no clipping."""
+    lr_scale: dict[str, float] = field(default_factory=dict)
+    """Parameter-name prefix -> lr multiplier, the longest prefix winning, e.g. ``{text_encoder: 0.05,
+    text_encoder.proj: 1.0}`` to fine-tune a pretrained text encoder slower than the new parts (on the command
+    line ``+pretrain.optim.lr_scale={text_encoder:0.05,text_encoder.proj:1.0}``). Empty: one lr."""
     fused: bool = False
     """torch's fused AdamW kernel: the same update up to float rounding, faster on CPU (base pretraining step
     4.50 -> 4.10 s). Off by default so that recorded runs reproduce bit for bit."""

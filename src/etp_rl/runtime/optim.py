@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Literal
 
 import torch
@@ -13,22 +14,39 @@ __all__ = ["make_optimizer", "make_scheduler", "lr_multiplier"]
 
 def make_optimizer(
     model: nn.Module, *, lr: float, weight_decay: float = 0.01, betas: tuple[float, float] = (0.9, 0.98),
-    fused: bool = False,
+    fused: bool = False, lr_scale: Mapping[str, float] | None = None,
 ) -> torch.optim.AdamW:
     """AdamW over the trainable parameters; no weight decay on biases and LayerNorm weights (reference).
 
     ``fused``: torch's fused AdamW kernel (one pass per tensor, CPU and CUDA) instead of the default per-tensor
-    loop; same update up to float rounding (base pretraining step on CPU 4.50 -> 4.10 s, benchmarks/README.md)."""
-    decay, no_decay = [], []
+    loop; same update up to float rounding (base pretraining step on CPU 4.50 -> 4.10 s, benchmarks/README.md).
+    ``lr_scale``: parameter-name prefix -> learning-rate multiplier, the longest matching prefix winning (e.g.
+    ``{"text_encoder": 0.05, "text_encoder.proj": 1.0}``: a pretrained encoder fine-tuned slower than its new
+    parts); unmatched parameters keep ``lr``. Empty: the two groups (decay, no decay) of the reference."""
+    scales = dict(lr_scale or {})
+    for prefix, v in scales.items():
+        if not v > 0:
+            raise ValueError(f"optim.lr_scale[{prefix!r}]={v} must be > 0")
+    names = {n for n, _ in model.named_parameters()}
+    unused = [k for k in scales if not any(n == k or n.startswith(k + ".") for n in names)]
+    if unused:
+        raise ValueError(f"optim.lr_scale prefixes {unused} match no parameter of the model")
+
+    def scale_of(name: str) -> float:
+        hits = [k for k in scales if name == k or name.startswith(k + ".")]
+        return scales[max(hits, key=len)] if hits else 1.0
+
+    groups: dict[tuple[float, bool], list[nn.Parameter]] = {}
     for name, p in model.named_parameters():
         if not p.requires_grad:
             continue
-        (no_decay if p.ndim < 2 or "norm" in name.lower() or name.endswith(".bias") else decay).append(p)
-    if not decay and not no_decay:
+        no_decay = p.ndim < 2 or "norm" in name.lower() or name.endswith(".bias")
+        groups.setdefault((scale_of(name), no_decay), []).append(p)
+    if not groups:
         raise ValueError("the model has no trainable parameters (check the `trainable` setting)")
-    groups = [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-    return torch.optim.AdamW([g for g in groups if g["params"]], lr=lr, betas=tuple(betas),
-                             fused=True if fused else None)
+    order = sorted(groups, key=lambda k: (k[0] != 1.0, -k[0], k[1]))  # scale 1 first: decay, then no decay
+    return torch.optim.AdamW([{"params": groups[k], "lr": lr * k[0], "weight_decay": 0.0 if k[1] else weight_decay}
+                              for k in order], lr=lr, betas=tuple(betas), fused=True if fused else None)
 
 
 def lr_multiplier(

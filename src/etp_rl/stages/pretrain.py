@@ -135,7 +135,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt = resume_or_init(ctx, cfg, planner)
     o = p.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
-                               fused=o.fused)
+                               fused=o.fused, lr_scale=dict(o.lr_scale))
     fast = PrecisionPlanner(planner)  # bf16 / text-cache settings of cfg.model
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=p.num_steps, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)

@@ -61,7 +61,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     advantage = GroupAdvantage(**OmegaConf.to_container(r.advantage, resolve=True), group_size=G)
     o = r.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
-                               fused=o.fused)
+                               fused=o.fused, lr_scale=dict(o.lr_scale))
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=r.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     checkpoints = StageCheckpoints(ctx, "rft", model=planner, loss=loss_fn, optimizer=optimizer, scheduler=scheduler,

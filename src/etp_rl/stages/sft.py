@@ -51,7 +51,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     loss_fn = DAggerLoss(actor)
     o = s.optim
     optimizer = make_optimizer(planner, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas),
-                               fused=o.fused)
+                               fused=o.fused, lr_scale=dict(o.lr_scale))
     scheduler = make_scheduler(optimizer, warmup_steps=o.warmup_steps, total_steps=s.num_iters, decay=o.decay,
                                min_lr_ratio=o.min_lr_ratio)
     student = s.student_action
