@@ -22,23 +22,22 @@ import os
 import platform
 import time
 
+import sys
+from pathlib import Path
+
 import torch
 import torch.nn.functional as F
 
-from etp_rl.perception.base import render_panorama
-from etp_rl.perception.rgb_encoders import EfficientNetLite0Encoder, FastRGBEncoder
-from etp_rl.sim.base import SimSettings
-from etp_rl.sim.house import HouseSim
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_sim import sampled_sim  # noqa: E402
+
+from etp_rl.perception.base import render_panorama  # noqa: E402
+from etp_rl.perception.rgb_encoders import EfficientNetLite0Encoder, FastRGBEncoder  # noqa: E402
 
 
 def house_views(batch: int, size: int = 64) -> torch.Tensor:
     """[12*batch,3,size,size] uint8: one panorama per agent, distinct train houses of house_default."""
-    sim = HouseSim("house_default", batch_size=batch, settings=SimSettings(image_size=size))
-    train = sim.world.scene_ids("train")
-    sids = [train[k % len(train)] for k in range(batch)]
-    pos = torch.cat([sim.sample_navigable_points(s, 1, seed=k) for k, s in enumerate(sids)])
-    sim.reset(sids, pos, torch.rand(batch, generator=torch.Generator().manual_seed(0)) * 6.283)
-    return render_panorama(sim, torch.arange(batch)).rgb.flatten(0, 1).contiguous()
+    return render_panorama(sampled_sim(batch, size), torch.arange(batch)).rgb.flatten(0, 1).contiguous()
 
 
 def _sync(device: torch.device) -> None:

@@ -25,7 +25,8 @@ from etp_rl.sim.base import SimSettings
 from etp_rl.sim.house import HouseSim
 
 
-def _sim(batch: int, size: int, renderer: str = "numba") -> HouseSim:
+def sampled_sim(batch: int, size: int, renderer: str = "numba") -> HouseSim:
+    """``batch`` agents at random navigable points of distinct ``house_default`` train houses."""
     sim = HouseSim("house_default", batch_size=batch, settings=SimSettings(image_size=size), renderer=renderer)
     sids = [sim.world.scene_ids("train")[k % 16] for k in range(batch)]
     pos = torch.cat([sim.sample_navigable_points(s, 1, seed=k) for k, s in enumerate(sids)])
@@ -34,7 +35,7 @@ def _sim(batch: int, size: int, renderer: str = "numba") -> HouseSim:
 
 
 def bench_steps(batch: int, reps: int, n: int = 50) -> float:
-    sim = _sim(batch, 16)
+    sim = sampled_sim(batch, 16)
     idx = torch.arange(batch)
     g = torch.Generator().manual_seed(0)
     acts = torch.multinomial(torch.tensor([0.0, 0.6, 0.2, 0.2]), n * batch, replacement=True, generator=g).view(n, batch)
@@ -48,7 +49,7 @@ def bench_steps(batch: int, reps: int, n: int = 50) -> float:
 
 
 def bench_panorama(batch: int, size: int, reps: int, renderer: str = "numba") -> dict:
-    sim = _sim(batch, size, renderer)
+    sim = sampled_sim(batch, size, renderer)
     idx = torch.arange(batch)
     sim.panorama(idx)
     best, split, cpu_best = float("inf"), {}, float("inf")

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The GPU check (<= 8 min on one GPU): planner speed on the GPU vs one CPU thread, EfficientNet-Lite0 images/s
 # and the house env's steps/s with it on the GPU, 200 paper-size pretraining steps with a falling loss, 5 GRPO
-# iterations with the planner on the GPU, then the whole test suite (CUDA tests included). Figures go to $OUT (default runs/gpu_check), a summary to $OUT/summary.json.
+# iterations with the planner on the GPU, then the whole test suite (CUDA tests included). Figures go to $OUT
+# (default runs/gpu_check), a summary to $OUT/summary.json.
 #
 #   bash benchmarks/gpu_check.sh            # on a GPU machine (device=cuda)
 #   bash benchmarks/gpu_check.sh --cpu      # the same steps at small sizes on the CPU (a dry run of the script)

@@ -221,8 +221,7 @@ class PrecisionPlanner:
     def _pano_state(self, mode: str, device: torch.device) -> tuple:
         """What cached panorama embeddings depend on: the panorama encoder's weights and the type row it adds."""
         p = self.planner
-        weights = (*p.pano_encoder.parameters(), p.text_encoder.embeddings.token_type_embeddings.weight,
-                   *([p.text_encoder.view_type] if p.text_encoder.proj is not None else []))
+        weights = (*p.pano_encoder.parameters(), p.text_encoder.view_type_weight)
         return (p.pano_encoder.training, mode, weights, device)
 
     def _cached_panos(self, ids: torch.Tensor, encode, state: tuple) -> torch.Tensor:

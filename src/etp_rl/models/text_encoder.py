@@ -87,10 +87,15 @@ class TextEncoder(nn.Module):
                                       nn.LayerNorm(cfg.hidden_size, eps=cfg.layer_norm_eps))
             self.view_type = nn.Parameter(torch.zeros(cfg.hidden_size))
 
+    @property
+    def view_type_weight(self) -> nn.Parameter:
+        """The parameter the panorama tokens' type row comes from: the token-type table (reference, row 1), or
+        ``view_type`` when the encoder is wider than the planner."""
+        return self.embeddings.token_type_embeddings.weight if self.proj is None else self.view_type
+
     def view_type_row(self) -> torch.Tensor:
-        """[H] type embedding added to every panorama view token: token-type row 1 (reference), or ``view_type``
-        when the encoder is wider than the planner."""
-        return self.embeddings.token_type_embeddings.weight[1] if self.proj is None else self.view_type
+        """[H] type embedding added to every panorama view token."""
+        return self.view_type_weight[1] if self.proj is None else self.view_type_weight
 
     def forward(self, input_ids: torch.Tensor, attention_mask: torch.Tensor, task_id: torch.Tensor,
                 packed: bool | None = None) -> torch.Tensor:

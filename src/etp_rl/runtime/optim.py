@@ -27,13 +27,16 @@ def make_optimizer(
     for prefix, v in scales.items():
         if not v > 0:
             raise ValueError(f"optim.lr_scale[{prefix!r}]={v} must be > 0")
-    names = {n for n, _ in model.named_parameters()}
-    unused = [k for k in scales if not any(n == k or n.startswith(k + ".") for n in names)]
+    def under(name: str, prefix: str) -> bool:
+        return name == prefix or name.startswith(prefix + ".")
+
+    names = [n for n, _ in model.named_parameters()]
+    unused = [k for k in scales if not any(under(n, k) for n in names)]
     if unused:
         raise ValueError(f"optim.lr_scale prefixes {unused} match no parameter of the model")
 
     def scale_of(name: str) -> float:
-        hits = [k for k in scales if name == k or name.startswith(k + ".")]
+        hits = [k for k in scales if under(name, k)]
         return scales[max(hits, key=len)] if hits else 1.0
 
     groups: dict[tuple[float, bool], list[nn.Parameter]] = {}
