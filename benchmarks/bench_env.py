@@ -7,7 +7,7 @@
     python benchmarks/bench_env.py collectors --num-envs 8 --frames 512
 
 High-level steps/s counts agent decisions (B x batched env steps) per wall second. Torch runs one thread
-(the machine's 2 cores are shared; multi-threaded small ops stall there).
+unless ``--threads N`` (the machine's 2 cores are shared; multi-threaded small ops stall there).
 """
 
 from __future__ import annotations
@@ -135,7 +135,7 @@ def time_env(env, steps: int, policy) -> tuple[float, dict[str, float], int]:
 
 
 def cmd_speed(a) -> None:
-    print(f"load average: {os.getloadavg()}")
+    print(f"load average: {os.getloadavg()}; {torch.get_num_threads()} torch thread(s)")
     for enc in a.encoders:
         for B in a.num_envs:
             for ren in a.renderers:  # side by side: the same episodes and seed with each renderer
@@ -241,7 +241,9 @@ def main() -> None:
     p.add_argument("--perception", nargs="*", default=[], metavar="KEY=VALUE",
                    help="env.perception overrides of the speed mode, e.g. efficientnet_bf16=true")
     p.add_argument("--renderers", nargs="+", default=["numba"], help="house renderers for speed: numba torch")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (speed mode; default 1)")
     a = p.parse_args()
+    torch.set_num_threads(a.threads)
     a.perception = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.perception)}
     if a.mode == "policies":
         a.num_envs = a.num_envs[0]

@@ -1,14 +1,14 @@
 """EfficientNet-Lite0 view encoder: images/s and the env steps/s it allows, by input size, precision and layout.
 
     python benchmarks/bench_rgb_encoder.py [--sizes 224 128 96 64] [--threads 1 2] [--batch 32] [--reps 3]
-        [--device cpu] [--json out.json]
+        [--impls eager fused] [--chunks 96] [--device cpu] [--json out.json]
 
 The views are real house renders: ``--batch`` agents at random navigable points of distinct ``house_default``
 train houses, one 12-view 64×64 panorama each (what one high-level env step encodes at B = ``--batch``). Each
-configuration (input side, fp32/bf16 weights, NCHW/NHWC layout) is timed as the best of ``--reps`` calls after
-a warm-up; ``env steps/s`` = images/s / 12, high-level steps (agent decisions) per second as
+configuration (input side, fp32/bf16 weights, NCHW/NHWC layout, the package's eager network or the fused one
+with batch norm folded in, views per encoder call) is timed as the best of ``--reps`` calls after a warm-up; ``env steps/s`` = images/s / 12, high-level steps (agent decisions) per second as
 ``bench_env.py`` counts them: the ceiling that perception alone puts on the env.
-Agreement: the mean and minimum cosine similarity of each view's 1280-d features against the fp32 NCHW
+Agreement: the mean and minimum cosine similarity of each view's 1280-d features against the eager fp32 NCHW
 features at the same input side (what bf16 / the layout change) and at 224 (what the smaller side changes).
 The fast fixed encoder (``FastRGBEncoder``) is timed on the same views for comparison.
 """
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--batch", type=int, default=32, help="agents; 12 views each are encoded per call")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--impls", nargs="+", default=["eager", "fused"], choices=["eager", "fused"])
+    ap.add_argument("--chunks", type=int, nargs="+", default=[96], help="views per encoder call (env.perception.chunk)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
@@ -86,20 +88,23 @@ def main() -> None:
         rows.append({"encoder": "fast", "threads": threads, "images_per_s": per_step / s,
                      "env_steps_per_s": a.batch / s})
         print(f"threads {threads}  fast encoder: {per_step / s:,.0f} img/s = {a.batch / s:,.0f} env steps/s", flush=True)
-        for size, bf16, cl in itertools.product(a.sizes, (False, True), (False, True)):
-            enc = EfficientNetLite0Encoder(input_size=size, bf16=bf16, channels_last=cl).to(device)
-            s, out = time_call(enc, views, a.reps, device)
-            if not bf16 and not cl:
-                ref.setdefault(size, out)
-            same = cosine(out, ref[size]) if size in ref else (float("nan"),) * 2
-            at224 = cosine(out, ref[224]) if 224 in ref else (float("nan"),) * 2
-            row = {"encoder": "efficientnet_lite0", "threads": threads, "input_size": size, "bf16": bf16,
-                   "channels_last": cl, "images_per_s": per_step / s, "env_steps_per_s": a.batch / s,
-                   "cos_same_size_mean_min": same, "cos_224_mean_min": at224}
-            rows.append(row)
-            print(f"threads {threads}  {size:>3}²  {'bf16' if bf16 else 'fp32'}  {'NHWC' if cl else 'NCHW'}: "
-                  f"{per_step / s:8,.0f} img/s = {a.batch / s:6.1f} env steps/s   cos vs fp32 same size "
-                  f"{same[0]:.4f} (min {same[1]:.4f}), vs 224² {at224[0]:.4f} (min {at224[1]:.4f})", flush=True)
+        for size, bf16, cl, impl in itertools.product(a.sizes, (False, True), (False, True), a.impls):
+            enc = EfficientNetLite0Encoder(input_size=size, bf16=bf16, channels_last=cl, fused=impl == "fused")
+            enc = enc.to(device)
+            for chunk in a.chunks:
+                s, out = time_call(lambda v: torch.cat([enc(c) for c in v.split(chunk)]), views, a.reps, device)
+                if not bf16 and not cl and impl == "eager":
+                    ref.setdefault(size, out)
+                same = cosine(out, ref[size]) if size in ref else (float("nan"),) * 2
+                at224 = cosine(out, ref[224]) if 224 in ref else (float("nan"),) * 2
+                row = {"encoder": "efficientnet_lite0", "threads": threads, "input_size": size, "bf16": bf16,
+                       "channels_last": cl, "impl": impl, "chunk": chunk, "images_per_s": per_step / s,
+                       "env_steps_per_s": a.batch / s, "cos_same_size_mean_min": same, "cos_224_mean_min": at224}
+                rows.append(row)
+                print(f"threads {threads}  {size:>3}²  {'bf16' if bf16 else 'fp32'}  {'NHWC' if cl else 'NCHW'}  "
+                      f"{impl:5s} chunk {chunk:>3}: {per_step / s:8,.0f} img/s = {a.batch / s:6.1f} env steps/s   "
+                      f"cos vs eager fp32 same size {same[0]:.4f} (min {same[1]:.4f}), vs 224² {at224[0]:.4f} "
+                      f"(min {at224[1]:.4f})", flush=True)
     info = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "device": str(device),
             "views_per_call": per_step, "load_after": os.getloadavg(), "rows": rows}
     if a.json:

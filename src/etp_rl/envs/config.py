@@ -40,6 +40,12 @@ class PerceptionConfig:
     """Run EfficientNet on a bfloat16 copy of its weights (features within ~1e-2 cosine distance of fp32)."""
     efficientnet_channels_last: bool = False
     """NHWC memory layout for EfficientNet and its input (the same features, another layout)."""
+    efficientnet_fused: bool = True
+    """Batch norm folded into EfficientNet's convolutions (``perception/efficientnet_fused.py``): the same
+    features within float rounding, ~2x faster on a CPU; false runs the package's eager model."""
+    chunk: int = 96
+    """Views per RGB-encoder call (a B x 12 panorama batch is split into chunks of this many): small enough to
+    stay in the CPU caches at 64², large enough to keep the convolutions efficient."""
     device: str = "cpu"
     """Where the RGB encoder runs: cpu | cuda | cuda:N (views go there, features come back to the CPU)."""
 

@@ -18,15 +18,18 @@ __all__ = ["PanoramaFeaturizer", "make_featurizer"]
 class PanoramaFeaturizer:
     """Encodes a rendered panorama: ``views`` -> ``rgb_feats [K,12,Fr]``, ``depth_feats [K,12,Fd]``.
 
-    ``chunk`` bounds the views sent through the RGB encoder at once (memory of EfficientNet at 224²).
+    ``chunk`` bounds the views sent through the RGB encoder at once (EfficientNet's activations: 96 views at
+    64² stay in the CPU caches and run ~1.5x faster than 384; ``benchmarks/bench_rgb_encoder.py --chunks``).
     ``device`` runs the RGB encoder there (``"cuda"``: views go to the GPU, features come back to the CPU);
     the depth encoder, a pooling, stays on the CPU.
     """
 
     needs_views = True
 
-    def __init__(self, rgb_encoder: nn.Module, depth_encoder: nn.Module, chunk: int = 192,
+    def __init__(self, rgb_encoder: nn.Module, depth_encoder: nn.Module, chunk: int = 96,
                  device: str | torch.device = "cpu") -> None:
+        if chunk < 1:
+            raise ValueError(f"env.perception.chunk={chunk} must be >= 1 (views per RGB-encoder call)")
         self.device = torch.device(device)
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"env.perception.device={device!r} but torch sees no CUDA GPU; use 'cpu'")
@@ -56,6 +59,8 @@ def make_featurizer(
     efficientnet_input_size: int = 224,
     efficientnet_bf16: bool = False,
     efficientnet_channels_last: bool = False,
+    efficientnet_fused: bool = True,
+    chunk: int = 96,
     device: str = "cpu",
     depth_grid: int = 4,
     depth_bins: int = 16,
@@ -71,8 +76,9 @@ def make_featurizer(
         rgb = FastRGBEncoder(out_dim=rgb_dim or 128, seed=seed)
     elif rgb_encoder == "efficientnet_lite0":
         rgb = EfficientNetLite0Encoder(input_size=efficientnet_input_size, out_dim=rgb_dim, seed=seed,
-                                       bf16=efficientnet_bf16, channels_last=efficientnet_channels_last)
+                                       bf16=efficientnet_bf16, channels_last=efficientnet_channels_last,
+                                       fused=efficientnet_fused)
     else:
         raise ValueError(f"unknown rgb_encoder {rgb_encoder!r}; choose 'fast' or 'efficientnet_lite0'")
     depth = PooledDepthEncoder(grid=depth_grid, bins=depth_bins, max_depth_m=max_depth_m)
-    return PanoramaFeaturizer(rgb, depth, device=device)
+    return PanoramaFeaturizer(rgb, depth, chunk=chunk, device=device)

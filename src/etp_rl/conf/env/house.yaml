@@ -34,6 +34,8 @@ perception:
   efficientnet_input_size: 224
   efficientnet_bf16: false           # EfficientNet on bfloat16 weights (benchmarks/bench_rgb_encoder.py)
   efficientnet_channels_last: false  # NHWC layout for EfficientNet (the same features)
+  efficientnet_fused: true           # batch norm folded into the convolutions (the same features, ~2x faster)
+  chunk: 96                          # views per RGB-encoder call
   device: cpu                        # where the RGB encoder runs: cpu | cuda | cuda:N (views move there and back)
 waypoints:
   predictor: depth_geometric  # depth_geometric (no training) | learned (train with python -m etp_rl.nav.train_waypoints)
