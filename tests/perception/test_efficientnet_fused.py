@@ -19,9 +19,11 @@ def test_fused_equals_the_eager_network(encoder: EfficientNetLite0Encoder, side:
     # The padding is the package's, fixed for 224² (stride 2: asymmetric, an explicit pad; stride 1: symmetric,
     # inside the convolution); 65 and 97 take it through odd sides, where the output side is not side / 32.
     x = torch.randn(3, 3, side, side, generator=torch.Generator().manual_seed(side))
+    fused, padded = FusedEfficientNetFeatures(encoder.net), FusedEfficientNetFeatures(encoder.net, edge_strips=False)
     with torch.inference_mode():
         ref = encoder.net.extract_features(x)
-        out = encoder.fused(x)
+        out = fused(x)
+        torch.testing.assert_close(padded(x), ref, atol=2e-4, rtol=1e-4)  # stride 2 through one F.pad
     assert out.shape == ref.shape
     assert ref.abs().max() > 1.0  # a live network, not all zeros
     torch.testing.assert_close(out, ref, atol=2e-4, rtol=1e-4)
@@ -33,17 +35,23 @@ def test_fused_encoder_output_matches_unfused_and_is_the_default() -> None:
     plain = EfficientNetLite0Encoder(input_size=64, fused=False)
     assert isinstance(fused.fused, FusedEfficientNetFeatures) and plain.fused is None
     torch.testing.assert_close(fused(rgb), plain(rgb), atol=1e-4, rtol=1e-4)
+    resized = EfficientNetLite0Encoder(input_size=96), EfficientNetLite0Encoder(input_size=96, fused=False)
+    torch.testing.assert_close(resized[0](rgb), resized[1](rgb), atol=1e-4, rtol=1e-4)  # resize, then normalise
     fast = EfficientNetLite0Encoder(input_size=64, bf16=True, channels_last=True)
     assert next(fast.fused.parameters()).dtype == torch.bfloat16
     assert torch.nn.functional.cosine_similarity(fast(rgb), plain(rgb), dim=-1).min() > 0.97
 
 
-def test_batch_norm_is_folded_from_the_eval_statistics(encoder: EfficientNetLite0Encoder) -> None:
+def test_batch_norm_and_the_input_std_are_folded(encoder: EfficientNetLite0Encoder) -> None:
     bn, conv = encoder.net._bn0, encoder.net._conv_stem
     scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-    torch.testing.assert_close(encoder.fused.stem.weight, conv.weight * scale.view(-1, 1, 1, 1))
-    torch.testing.assert_close(encoder.fused.stem.bias, bn.bias - bn.running_mean * scale)
-    assert not any(p.requires_grad for p in encoder.fused.parameters())
+    fused = FusedEfficientNetFeatures(encoder.net)
+    torch.testing.assert_close(fused.stem.weight, conv.weight * scale.view(-1, 1, 1, 1))
+    torch.testing.assert_close(fused.stem.bias, bn.bias - bn.running_mean * scale)
+    assert not any(p.requires_grad for p in fused.parameters())
+    # the encoder's copy also divides by 255 * std per input channel: it is fed rgb - 255 * mean
+    std255 = 255.0 * encoder.std.view(1, 3, 1, 1)
+    torch.testing.assert_close(encoder.fused.stem.weight, fused.stem.weight / std255)
 
 
 def test_featurizer_chunks_views_and_rejects_a_bad_chunk() -> None:

@@ -52,6 +52,8 @@ class EfficientNetLite0Encoder(nn.Module):
         self.net = EfficientNet.from_pretrained("efficientnet-lite0", weights_path=path)
         self.net.eval().requires_grad_(False)
         self.fused = FusedEfficientNetFeatures(self.net) if fused else None  # folded from the fp32 weights
+        if self.fused is not None:  # its stem divides by 255 * std; forward only subtracts 255 * mean
+            self.fused.fold_input_normalisation(255.0 * torch.tensor(_IMAGENET_STD))
         self.dtype = torch.bfloat16 if bf16 else torch.float32
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         self.net.to(dtype=self.dtype, memory_format=self.memory_format)
@@ -60,6 +62,7 @@ class EfficientNetLite0Encoder(nn.Module):
         self.input_size = input_size
         self.register_buffer("mean", torch.tensor(_IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(_IMAGENET_STD).view(1, 3, 1, 1))
+        self.register_buffer("mean255", 255.0 * self.mean)
         self.out_dim = out_dim or self.feat_dim_raw
         if out_dim is not None:
             g = torch.Generator().manual_seed(seed)
@@ -71,11 +74,23 @@ class EfficientNetLite0Encoder(nn.Module):
     @torch.inference_mode()
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         """``rgb`` [V,3,H,W] uint8 -> [V, out_dim] float32."""
+        if self.fused is not None:
+            return self._project(self._forward_fused(rgb))
         x = rgb.float() / 255.0
         if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
             x = F.interpolate(x, size=(self.input_size, self.input_size), mode="bilinear", align_corners=False)
         x = ((x - self.mean) / self.std).to(dtype=self.dtype, memory_format=self.memory_format)
-        f = (self.fused(x) if self.fused is not None else self.net.extract_features(x)).mean((-2, -1)).float()
+        return self._project(self.net.extract_features(x).mean((-2, -1)).float())
+
+    def _forward_fused(self, rgb: torch.Tensor) -> torch.Tensor:
+        """[V,3,H,W] uint8 -> [V,1280] float32 through ``FusedEfficientNetFeatures`` (its stem holds 1/(255 std))."""
+        x = rgb.contiguous(memory_format=self.memory_format)
+        if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
+            x = F.interpolate(x.float(), size=(self.input_size, self.input_size), mode="bilinear", align_corners=False)
+        x = (x - self.mean255).to(dtype=self.dtype, memory_format=self.memory_format)
+        return self.fused(x).mean((-2, -1)).float()
+
+    def _project(self, f: torch.Tensor) -> torch.Tensor:
         return f @ self.proj if self.proj is not None else f
 
 
