@@ -3,9 +3,9 @@
 torch picks its CPU kernels by the instruction set (``torch.backends.cpu.get_cpu_capability()``: AVX2, AVX512,
 ...) and numba compiles for the host CPU model (``llvmlite.binding.get_host_cpu_name()``: icelake-server,
 sapphirerapids, ...; two CPUs of one torch capability can differ here), so the same code rounds some float sums
-differently on another CPU or another torch / numba / numpy build. Golden files store this signature (key ``"_kernels"``); a machine with
-another one cannot reproduce them bit for bit, and the golden test skips there, saying so (the reference-vs-
-backend tests beside it still run everywhere).
+differently on another CPU or another torch / numba / numpy build. Golden files store this signature (key
+``"_kernels"``); a machine with another one cannot reproduce them bit for bit, and the golden test skips there,
+saying so (the reference-vs-backend tests beside it still run everywhere).
 """
 
 from __future__ import annotations
