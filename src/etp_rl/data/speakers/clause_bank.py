@@ -20,6 +20,7 @@ import json
 import re
 import sys
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 
 from ...paths import data_root
@@ -45,9 +46,12 @@ __all__ = [
     "dir_role",
     "load_bank",
     "mine_bank",
+    "mined_clauses",
+    "read_train",
     "save_bank",
     "split_clauses",
     "template_of",
+    "word_reasons",
 ]
 
 BANK_VERSION = 1
@@ -107,6 +111,19 @@ def _nominals(instructions: list[str]) -> set[str]:
 def template_of(clause: str, nominals: set[str] = frozenset(), frequency: dict[str, int] | None = None
                 ) -> tuple[list[str], str | None]:
     """``(tokens, reason)``: the clause with typed slots, and why it is unusable (None when it is usable)."""
+    out, reasons = word_reasons(clause, nominals, frequency)
+    reason = reasons[0] if reasons else None
+    if reason is None and not set(out) & _VERBS:
+        reason = "a fragment without a motion or stop verb"
+    if reason is None and out and out[-1] in _DANGLING:
+        reason = "a fragment that ends mid-phrase"
+    return out, reason
+
+
+def word_reasons(clause: str, nominals: set[str] = frozenset(), frequency: dict[str, int] | None = None
+                 ) -> tuple[list[str], list[str]]:
+    """``(tokens, reasons)``: the clause with typed slots, and every word-level reason it is unusable, in word
+    order (the first is ``template_of``'s reason; ``vocabulary_bound`` reads them all)."""
     toks = words(clause)
     out: list[str] = []
     taken = [False] * len(toks)
@@ -121,7 +138,7 @@ def template_of(clause: str, nominals: set[str] = frozenset(), frequency: dict[s
                 spans[s] = (e, slot)
             for k in range(s, e):
                 taken[k] = True
-    reason = None
+    reasons: list[str] = []
     i = 0
     while i < len(toks):
         if i in spans:
@@ -136,30 +153,26 @@ def template_of(clause: str, nominals: set[str] = frozenset(), frequency: dict[s
             out.append("{DIR}")
         elif w in ORDINAL_WORDS and not (w == "first" and i == 0):
             out.append("{ORD}")
-            reason = reason or "an ordinal (which door / room / turn) the path description does not count"
+            reasons.append("an ordinal (which door / room / turn) the path description does not count")
         elif (w in NUMBER_WORDS and not (w == "one" and i + 1 < len(toks) and toks[i + 1] in ("more", "of"))) or \
                 any(ch.isdigit() for ch in w):
             out.append("{NUM}")
-            reason = reason or "a count or distance the path description does not record"
+            reasons.append("a count or distance the path description does not record")
         else:
             out.append(w)
             if w in UNUSABLE and not (w in ("steps", "step") and i and toks[i - 1] in ("few", "couple", "some")):
-                reason = reason or UNUSABLE[w]
+                reasons.append(UNUSABLE[w])
             elif w in nominals and w not in SAFE_NOUNS and not w.endswith("ly"):
-                reason = reason or "a thing the house has not (a word R2R uses as a noun)"
+                reasons.append("a thing the house has not (a word R2R uses as a noun)")
             elif i and toks[i - 1] in ("the", "a", "an", "your") and w not in SAFE_NOUNS and w not in _AFTER_THE:
-                reason = reason or "a thing the house has not (a word after the/a/your)"
-            elif frequency is not None and frequency.get(w, 0) < _RARE:
-                reason = reason or "a rare word (a thing the word lists do not know, or a typo)"
+                reasons.append("a thing the house has not (a word after the/a/your)")
+            if frequency is not None and frequency.get(w, 0) < _RARE:  # also after another reason
+                reasons.append("a rare word (a thing the word lists do not know, or a typo)")
         i += 1
     for j in range(len(out) - 1, 0, -1):  # "the office room" -> "the {ROOM}"
         if out[j] in ("room", "area") and out[j - 1] == "{ROOM}":
             del out[j]
-    if reason is None and not set(out) & _VERBS:
-        reason = "a fragment without a motion or stop verb"
-    if reason is None and out and out[-1] in _DANGLING:
-        reason = "a fragment that ends mid-phrase"
-    return out, reason
+    return out, reasons
 
 
 def clause_type(tokens: list[str], first: bool) -> str:
@@ -251,33 +264,52 @@ def _slot_reason(kind: str, tokens: list[str]) -> str | None:
     return None
 
 
-def mine_bank(r2r_train: str | Path) -> dict:
-    """The clause bank of ``R2R_train.json``: usable templates (type, tokens, count) and unusable counts."""
+def read_train(r2r_train: str | Path) -> list[str]:
+    """The instructions of ``R2R_train.json`` (any other split is refused: the bank never sees val/test)."""
     path = Path(r2r_train)
     if path.name != "R2R_train.json":
-        raise ValueError(f"mine_bank reads R2R train only (R2R_train.json), got {path}")
-    data = json.loads(path.read_text())
-    instructions = [t for e in data for t in e["instructions"]]
+        raise ValueError(f"the clause miner reads R2R train only (R2R_train.json), got {path}")
+    return [t for e in json.loads(path.read_text()) for t in e["instructions"]]
+
+
+def mined_clauses(instructions: list[str]) -> Iterator[tuple[str, list[str], list[str], str]]:
+    """``(type, tokens, reasons, clause)`` for every clause of ``instructions``. ``reasons`` lists every
+    reason the clause is unusable: word-level ones in word order, then clause-level ones (empty when usable).
+    The bank counts the first; ``vocabulary_bound`` reads them all."""
     nominals = _nominals(instructions)
     frequency = Counter(w for t in instructions for w in words(t))
-    counts: Counter = Counter()
-    unusable: Counter = Counter()
-    n_clauses = 0
     for text in instructions:
         clauses = split_clauses(text)
         for k, c in enumerate(clauses):
-            n_clauses += 1
-            toks, reason = template_of(c, nominals, frequency)
+            toks, reasons = word_reasons(c, nominals, frequency)
             kind = clause_type(toks, k == 0)
-            if reason is None and len(clauses) == 1:
-                reason = "the whole instruction is one clause (the speaker never copies an instruction)"
-            reason = reason or _slot_reason(kind, toks)
-            if reason is None and not 1 <= len(toks) <= 16:
-                reason = "longer than 16 words"
-            if reason is not None:
-                unusable[reason] += 1
-            else:
-                counts[(kind, " ".join(toks))] += 1
+            if not set(toks) & _VERBS:
+                reasons.append("a fragment without a motion or stop verb")
+            if toks and toks[-1] in _DANGLING:
+                reasons.append("a fragment that ends mid-phrase")
+            if len(clauses) == 1:
+                reasons.append("the whole instruction is one clause "
+                               "(the speaker never copies an instruction)")
+            slot = _slot_reason(kind, toks)
+            if slot is not None:
+                reasons.append(slot)
+            if not 1 <= len(toks) <= 16:
+                reasons.append("longer than 16 words")
+            yield kind, toks, reasons, c
+
+
+def mine_bank(r2r_train: str | Path) -> dict:
+    """The clause bank of ``R2R_train.json``: usable templates (type, tokens, count) and unusable counts."""
+    instructions = read_train(r2r_train)
+    counts: Counter = Counter()
+    unusable: Counter = Counter()
+    n_clauses = 0
+    for kind, toks, reasons, _ in mined_clauses(instructions):
+        n_clauses += 1
+        if reasons:
+            unusable[reasons[0]] += 1
+        else:
+            counts[(kind, " ".join(toks))] += 1
     templates = [{"type": k, "text": t, "count": n} for (k, t), n in
                  sorted(counts.items(), key=lambda kv: (CLAUSE_TYPES.index(kv[0][0]), -kv[1], kv[0][1]))]
     return {"version": BANK_VERSION, "source": "R2R_train.json", "instructions": len(instructions),

@@ -20,11 +20,14 @@ from .clause_bank import dir_role, load_bank
 from .description import LandmarkMention, PathDescription, PathSegment
 from .r2r_words import DOOR_WORDS, OBJECT_PHRASES, PLURAL_OBJECTS, ROOM_PHRASES, turns_around
 
-__all__ = ["ClauseSpeaker", "object_words", "room_words"]
+__all__ = ["JOINERS", "ClauseSpeaker", "door_words", "object_words", "room_words"]
 
 _SPELLED = {"dinning room", "bed room", "bath room", "hall way", "door way", "fire place", "night stand",
             "arm chair", "entry way", "door frame", "doorframe", "walk in closet", "doors", "dining",
             "living", "laundry"}  # annotators' spellings: recognised, not said
+
+
+JOINERS = (", ", " and ", " then ", ", then ")  # what joins the clauses of one sentence
 
 
 def room_words(room: str) -> tuple[str, ...]:
@@ -39,6 +42,14 @@ def object_words(category: str, plural: bool = False, one_word: bool = False) ->
     out = tuple(p for p, cats in OBJECT_PHRASES.items() if category in cats and p not in _SPELLED
                 and (p in PLURAL_OBJECTS) == plural and (not one_word or " " not in p))
     return out or ((category + "s",) if plural else (category,))
+
+
+def door_words(crossing: str) -> tuple[str, ...]:
+    """Words that fill ``{DOOR}`` for a ``crossing``: ``("door",)`` for a door, the opening words (doorway,
+    archway, ...) for an open-plan opening."""
+    if crossing == "door":
+        return ("door",)
+    return tuple(p for p, k in DOOR_WORDS.items() if k == "opening" and p not in _SPELLED and p != "doorways")
 
 
 @dataclass(frozen=True)
@@ -143,9 +154,7 @@ class ClauseSpeaker:
             if w == "{ROOM}":
                 out.append(pick(room_words(f.room)))
             elif w == "{DOOR}":
-                out.append(pick(("door",) if f.crossing == "door" else
-                                tuple(p for p, k in DOOR_WORDS.items() if k == "opening" and p not in _SPELLED
-                                      and p != "doorways")))
+                out.append(pick(door_words(f.crossing)))
             elif w in ("{OBJ}", "{OBJS}"):
                 out.append(pick(object_words(f.landmark.category, w == "{OBJS}", j > 0 and toks[j - 1] == "{ROOM}")))
             elif w == "{COLOUR}":
@@ -263,7 +272,7 @@ def _render(clauses: list[str], rng: np.random.Generator) -> str:
         if i == len(clauses) - 1 or (len(cur) >= 1 and rng.random() < 0.45) or len(cur) == 3:
             s = cur[0]
             for c2 in cur[1:]:
-                s += [", ", " and ", " then ", ", then "][int(rng.integers(4))] + c2
+                s += JOINERS[int(rng.integers(len(JOINERS)))] + c2
             out.append(s[0].upper() + s[1:] + ".")
             cur = []
     return " ".join(out)
