@@ -48,6 +48,9 @@ class PerceptionConfig:
     stay in the CPU caches at 64², large enough to keep the convolutions efficient."""
     device: str = "cpu"
     """Where the RGB encoder runs: cpu | cuda | cuda:N (views go there, features come back to the CPU)."""
+    dedupe_views: bool = False
+    """Encode each distinct panorama of a step's batch once (GRPO groups repeat many: ~1/3 fewer EfficientNet
+    calls at ``rft=improved_long``); each copy gets the features of its first occurrence."""
 
 
 @dataclass

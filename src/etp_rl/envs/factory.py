@@ -176,7 +176,7 @@ def make_env(
                                efficientnet_bf16=c.perception.efficientnet_bf16,
                                efficientnet_channels_last=c.perception.efficientnet_channels_last,
                                efficientnet_fused=c.perception.efficientnet_fused, chunk=c.perception.chunk,
-                               device=c.perception.device,
+                               device=c.perception.device, dedupe=c.perception.dedupe_views,
                                max_depth_m=c.sim.depth_max_m, seed=0)
     pred = _first(waypoint_predictor, parts.waypoint_predictor)
     if pred is None:

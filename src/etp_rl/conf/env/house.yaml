@@ -37,6 +37,7 @@ perception:
   efficientnet_fused: true           # batch norm folded into the convolutions (the same features, ~2x faster)
   chunk: 96                          # views per RGB-encoder call
   device: cpu                        # where the RGB encoder runs: cpu | cuda | cuda:N (views move there and back)
+  dedupe_views: false                # encode each distinct panorama of a batch once (GRPO groups repeat many)
 waypoints:
   predictor: depth_geometric  # depth_geometric (no training) | learned (train with python -m etp_rl.nav.train_waypoints)
   checkpoint: null      # learned predictor weights; null = envs/<world>/waypoint_predictor.pt
