@@ -49,8 +49,9 @@ class PerceptionConfig:
     device: str = "cpu"
     """Where the RGB encoder runs: cpu | cuda | cuda:N (views go there, features come back to the CPU)."""
     dedupe_views: bool = False
-    """Encode each distinct panorama of a step's batch once (GRPO groups repeat many: ~1/3 fewer EfficientNet
-    calls at ``rft=improved_long``); each copy gets the features of its first occurrence."""
+    """Encode each distinct panorama of a step's batch once (GRPO groups repeat many: EfficientNet perception
+    2.6x cheaper at ``rft=improved_long``, benchmarks/README.md §17); each copy gets its first occurrence's
+    features."""
 
 
 @dataclass

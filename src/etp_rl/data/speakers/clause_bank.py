@@ -112,12 +112,18 @@ def template_of(clause: str, nominals: set[str] = frozenset(), frequency: dict[s
                 ) -> tuple[list[str], str | None]:
     """``(tokens, reason)``: the clause with typed slots, and why it is unusable (None when it is usable)."""
     out, reasons = word_reasons(clause, nominals, frequency)
-    reason = reasons[0] if reasons else None
-    if reason is None and not set(out) & _VERBS:
-        reason = "a fragment without a motion or stop verb"
-    if reason is None and out and out[-1] in _DANGLING:
-        reason = "a fragment that ends mid-phrase"
-    return out, reason
+    reasons += _fragment_reasons(out)
+    return out, reasons[0] if reasons else None
+
+
+def _fragment_reasons(tokens: list[str]) -> list[str]:
+    """Why a template is a fragment: no motion or stop verb, or it ends mid-phrase (empty: neither)."""
+    out = []
+    if not set(tokens) & _VERBS:
+        out.append("a fragment without a motion or stop verb")
+    if tokens and tokens[-1] in _DANGLING:
+        out.append("a fragment that ends mid-phrase")
+    return out
 
 
 def word_reasons(clause: str, nominals: set[str] = frozenset(), frequency: dict[str, int] | None = None
@@ -283,10 +289,7 @@ def mined_clauses(instructions: list[str]) -> Iterator[tuple[str, list[str], lis
         for k, c in enumerate(clauses):
             toks, reasons = word_reasons(c, nominals, frequency)
             kind = clause_type(toks, k == 0)
-            if not set(toks) & _VERBS:
-                reasons.append("a fragment without a motion or stop verb")
-            if toks and toks[-1] in _DANGLING:
-                reasons.append("a fragment that ends mid-phrase")
+            reasons += _fragment_reasons(toks)
             if len(clauses) == 1:
                 reasons.append("the whole instruction is one clause "
                                "(the speaker never copies an instruction)")
