@@ -46,6 +46,7 @@ import etp_rl.stages.rft as rft_stage
 from etp_rl.envs import TopoNavEnv
 from etp_rl.models import PrecisionPlanner
 from etp_rl.objectives import GRPOLoss
+from etp_rl.perception import CachedFeaturizer
 
 
 
@@ -159,6 +160,9 @@ def _run_variant(overrides: list[str], init_from: str, iters: int) -> dict[str, 
     train_s = collect_s + update_s
     rollouts = iters * cfg.rft.num_groups * cfg.rft.group_size
     env_parts = {f"  env: {k}": v / iters for k, v in _ENVS[0].timings.items()}
+    for name, env in zip(("train", "selection"), _ENVS):  # env.perception.feature_cache > 0
+        if isinstance(env.featurizer, CachedFeaturizer):
+            env_parts[f"  feature cache hit rate ({name} env)"] = env.featurizer.hit_rate
     return {**{k: v / iters for k, v in out.items()}, **env_parts,
             "s/iteration (train: collect + update)": train_s / iters,
             "s/iteration (with selection eval)": (train_s + eval_s) / iters,

@@ -84,6 +84,17 @@ def test_rft_trains_only_the_trainable_parts(pretrained, tmp_path):
     assert best["best_score"] == pytest.approx(rows[-1]["eval/score"])
 
 
+def test_rft_logs_the_feature_cache_hit_rates(pretrained, tmp_path):
+    """With ``env.perception.feature_cache`` the stage logs how many panoramas were not encoded again: a group's
+    members start at one pose, and the second selection evaluation replays the first one's starts."""
+    run_stage(box_cfg("rft", tmp_path, "rft.num_iters=2", "rft.group_size=4", "rft.num_groups=2", "rft.eval_every=1",
+                      "rft.eval_episodes=4", "env.perception.feature_cache=10000", f"init_from={pretrained}"))
+    first, second = read_jsonl(tmp_path / "metrics.jsonl")
+    assert first["env/feature_cache_hit_rate"] > 0
+    assert second["env/feature_cache_panoramas"] > first["env/feature_cache_panoramas"]
+    assert second["eval/feature_cache_hit_rate"] > first["eval/feature_cache_hit_rate"]
+
+
 def test_temperature_schedule_is_linear_from_start_to_end():
     assert [temperature_at(i, 5, 2.0, 1.0) for i in range(5)] == [2.0, 1.75, 1.5, 1.25, 1.0]
     assert [temperature_at(i, 3, 0.5, None) for i in range(3)] == [0.5, 0.5, 0.5]

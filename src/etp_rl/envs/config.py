@@ -52,6 +52,10 @@ class PerceptionConfig:
     """Encode each distinct panorama of a step's batch once (GRPO groups repeat many: EfficientNet perception
     2.6x cheaper at ``rft=improved_long``, benchmarks/README.md §17); each copy gets its first occurrence's
     features."""
+    feature_cache: int = 0
+    """Panoramas whose features are kept across steps (LRU, keyed by a digest of the rendered views; 0 = off):
+    each start is seen again by every selection evaluation, and GRPO re-samples train episodes
+    (``perception/feature_cache.py``)."""
 
 
 @dataclass

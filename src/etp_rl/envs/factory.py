@@ -25,7 +25,7 @@ from etp_rl.envs.topo_nav import TopoNavEnv
 from etp_rl.envs.world import WorldParts, WorldSpec
 from etp_rl.nav.expert import Expert
 from etp_rl.nav.waypoints import DepthGeometricPredictor
-from etp_rl.perception import make_featurizer
+from etp_rl.perception import CachedFeaturizer, make_featurizer
 from etp_rl.sim.base import SimSettings, Simulator
 
 __all__ = ["make_env", "env_config", "WORLDS", "WorldParts", "WorldSpec", "make_sim_settings"]
@@ -178,6 +178,8 @@ def make_env(
                                efficientnet_fused=c.perception.efficientnet_fused, chunk=c.perception.chunk,
                                device=c.perception.device, dedupe=c.perception.dedupe_views,
                                max_depth_m=c.sim.depth_max_m, seed=0)
+    if c.perception.feature_cache > 0:
+        feat = CachedFeaturizer(feat, c.perception.feature_cache)
     pred = _first(waypoint_predictor, parts.waypoint_predictor)
     if pred is None:
         pred = _predictor(c)

@@ -22,6 +22,7 @@ from etp_rl.envs import METRIC_KEYS, TopoNavEnv
 from etp_rl.envs.factory import env_config, make_env
 from etp_rl.envs.selection import subset_of
 from etp_rl.models import ETPPlanner, make_planner
+from etp_rl.perception import CachedFeaturizer
 from etp_rl.config.validation import check_config
 from etp_rl.runtime import load_checkpoint, lock_run_folder, seed_everything
 from etp_rl.runtime.device import (
@@ -32,7 +33,7 @@ from etp_rl.runtime.trackers import open_trackers
 
 __all__ = [
     "RunContext", "NullLogger", "start_run", "build_env", "build_planner", "load_planner_weights", "subset_of",
-    "evaluate", "selection_score", "aggregate_rows", "derangement",
+    "evaluate", "selection_score", "aggregate_rows", "derangement", "feature_cache_stats",
 ]
 
 log = logging.getLogger(__name__)
@@ -104,6 +105,15 @@ def build_env(
     c = env_config(cfg.env, split=split, num_envs=num_envs, **overrides)
     return make_env(c, episodes=episodes, seed=seed, worker_id=worker_id, num_workers=num_workers, subset=subset,
                     episode_filter=episode_filter, max_episodes=max_episodes)
+
+
+def feature_cache_stats(env: Any, prefix: str) -> dict[str, float]:
+    """``{prefix}/feature_cache_hit_rate`` (so far) and ``{prefix}/feature_cache_panoramas`` (kept) of an
+    in-process env whose featuriser keeps features (``env.perception.feature_cache``); else empty."""
+    f = getattr(env, "featurizer", None)
+    if not isinstance(f, CachedFeaturizer):
+        return {}
+    return {f"{prefix}/feature_cache_hit_rate": f.hit_rate, f"{prefix}/feature_cache_panoramas": len(f)}
 
 
 def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:

@@ -23,7 +23,7 @@ from etp_rl.objectives import GroupAdvantage, GRPOLoss
 from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_curves, read_jsonl
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
-from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
+from etp_rl.stages.common import NullLogger, build_env, build_planner, feature_cache_stats, start_run
 
 __all__ = ["run", "temperature_at"]
 
@@ -116,11 +116,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                "train/grad_norm": float(grad_norm), "train/lr": scheduler.get_last_lr()[0],
                "train/temperature": actor[0].temperature,
                "train/steps": int(valid.sum()), "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0,
-               **{f"train/{k}": v for k, v in mean_stat.items()}}
+               **{f"train/{k}": v for k, v in mean_stat.items()}, **feature_cache_stats(env, "env")}
         # --- evaluate + checkpoint
         last = it + 1 == r.num_iters
         if ctx.is_main and ((it + 1) % r.eval_every == 0 or last):
             row |= evaluate_and_checkpoint(checkpoints, it + 1, eval_env, actor, r.select_metric)
+            row |= feature_cache_stats(eval_env, "eval")
             bar.set_postfix(R=f"{row['train/reward']:.2f}", sr=f"{row['eval/success']:.2f}",
                             best=f"{checkpoints.best:.2f}")
         logger.log(row)

@@ -27,7 +27,7 @@ from etp_rl.runtime import MetricsLogger, make_optimizer, make_scheduler, plot_c
 from etp_rl.runtime.device import collector_device_kwargs
 from etp_rl.runtime.distributed import average_gradients, broadcast_module, shard
 from etp_rl.stages.checkpoints import StageCheckpoints, evaluate_and_checkpoint, resume_or_init
-from etp_rl.stages.common import NullLogger, build_env, build_planner, start_run
+from etp_rl.stages.common import NullLogger, build_env, build_planner, feature_cache_stats, start_run
 
 __all__ = ["run"]
 
@@ -120,11 +120,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                "train/episodes": int(done.sum()),
                "train/success": float(batch["next", "metrics", "success"][done].mean()) if done.any() else None,
                "train/reward": float(batch["next", "reward"].squeeze(-1)[done].mean()) if done.any() else None,
-               "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0}
+               "time/collect_s": t_collect, "time/iter_s": time.perf_counter() - t0,
+               **(feature_cache_stats(env, "env") if source is env and not ray else {})}  # worker envs: unseen
         # --- evaluate + checkpoint
         last = it + 1 == s.num_iters
         if ctx.is_main and ((it + 1) % s.eval_every == 0 or last):
             row |= evaluate_and_checkpoint(checkpoints, it + 1, eval_env, actor, s.select_metric)
+            row |= feature_cache_stats(eval_env, "eval")
             bar.set_postfix(sr=f"{row['eval/success']:.2f}", spl=f"{row['eval/spl']:.2f}",
                             best=f"{checkpoints.best:.2f}")
         logger.log(row)

@@ -38,6 +38,7 @@ perception:
   chunk: 96                          # views per RGB-encoder call
   device: cpu                        # where the RGB encoder runs: cpu | cuda | cuda:N (views move there and back)
   dedupe_views: false                # encode each distinct panorama of a batch once (GRPO groups repeat many)
+  feature_cache: 0                   # panoramas whose features are kept across steps (LRU); 0 = off
 waypoints:
   predictor: depth_geometric  # depth_geometric (no training) | learned (train with python -m etp_rl.nav.train_waypoints)
   checkpoint: null      # learned predictor weights; null = envs/<world>/waypoint_predictor.pt
