@@ -46,6 +46,23 @@ def test_speaker_is_faithful_on_random_paths():
     assert 20 <= np.mean(lens) <= 35 and np.mean([20 <= x <= 35 for x in lens]) > 0.8
 
 
+def test_slot_weight_names_the_goal_room_more_and_stays_faithful():
+    from etp_rl.data.language_stats import goal_room_named
+
+    def speak(slot_weight):
+        sp, rng = ClauseSpeaker(seed=3, slot_weight=slot_weight), np.random.default_rng(0)
+        descs = [_random_desc(rng) for _ in range(300)]
+        texts = [sp.speak(d, np.random.default_rng(i)) for i, d in enumerate(descs)]
+        assert count_violations(texts, descs) == 0
+        return goal_room_named(zip(texts, (d.goal_room for d in descs), strict=True)), texts
+
+    (as_mined, texts), (named, _) = speak(1.0), speak(4.0)
+    assert texts == speak(1)[1]  # 1 draws the templates as mined
+    assert as_mined < 0.85 and named > as_mined + 0.1, (as_mined, named)
+    with pytest.raises(ValueError, match="must be > 0"):
+        ClauseSpeaker(slot_weight=0)
+
+
 def test_speaker_is_deterministic():
     d = _random_desc(np.random.default_rng(1))
     a = ClauseSpeaker(seed=5).speak(d, np.random.default_rng(9))

@@ -73,6 +73,16 @@ def test_clause_speaker_on_the_followed_path_is_faithful_and_playable(tmp_path):
     for a, b in zip(src, split.episodes):
         assert (a.reference_path, a.goals) == (b.reference_path, b.goals)
         assert b.instruction.instruction_text != a.instruction.instruction_text
+    named = main(["--episodes", str(src_file), "--out", str(tmp_path / "named.json.gz"), "--limit", "4",
+                  "--speaker", "r2r_clauses", "--walk", "gt", "--slot-weight", "4"])
+    assert named["faithfulness_violations"] == 0 and named["slot_weight"] == 4.0
+
+
+def test_slot_weight_is_for_the_clause_speaker_only():
+    from etp_rl.stages.reinstruct import make_speaker
+
+    with pytest.raises(ValueError, match="r2r_clauses speaker only"):
+        make_speaker("concise", slot_weight=4.0)
 
 
 if __name__ == "__main__":

@@ -42,9 +42,12 @@ SPEAKERS = ("hallucinating", "concise", "rxr_like", "r2r_clauses")
 _TASK = {"hallucinating": 3, "concise": 1, "rxr_like": 2, "r2r_clauses": 1}
 
 
-def make_speaker(kind: str, seed: int = 0, cfg: HallucinationConfig | None = None):
+def make_speaker(kind: str, seed: int = 0, cfg: HallucinationConfig | None = None, slot_weight: float = 1.0):
     """A speaker by name: ``hallucinating`` (Prevalent-like), ``concise`` (R2R-like), ``rxr_like`` or
-    ``r2r_clauses`` (clauses mined from R2R train, as in ``house_r2rlang``)."""
+    ``r2r_clauses`` (clauses mined from R2R train, as in ``house_r2rlang``; ``slot_weight``: see
+    ``ClauseSpeaker``)."""
+    if slot_weight != 1.0 and kind != "r2r_clauses":
+        raise ValueError(f"slot_weight={slot_weight} applies to the r2r_clauses speaker only, not {kind!r}")
     if kind == "hallucinating":
         return HallucinatingSpeaker(cfg, seed=seed)
     if kind == "concise":
@@ -52,7 +55,7 @@ def make_speaker(kind: str, seed: int = 0, cfg: HallucinationConfig | None = Non
     if kind == "rxr_like":
         return RxRLikeSpeaker(seed)
     if kind == "r2r_clauses":
-        return ClauseSpeaker(seed)
+        return ClauseSpeaker(seed, slot_weight=slot_weight)
     raise ValueError(f"speaker must be one of {SPEAKERS}, got {kind!r}")
 
 
@@ -106,6 +109,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--turn-rate", type=float, default=HallucinationConfig.turn_rate)
     ap.add_argument("--room-rate", type=float, default=HallucinationConfig.room_rate)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--slot-weight", type=float, default=1.0,
+                    help="r2r_clauses: weigh a template by this per room/door/object/colour slot it fills "
+                         "(1: as mined; e.g. 8 prefers the clauses that name the path's rooms and things)")
     ap.add_argument("--with-gt", action="store_true",
                     help="write the written episodes' GT (from <stem>_gt.json.gz beside the episodes) beside the "
                          "output, so that the output's folder is a dataset env.dataset=<folder above it> can play")
@@ -126,7 +132,8 @@ def main(argv: list[str] | None = None) -> dict:
     eps = load_episodes(args.episodes).episodes[args.skip:]
     eps = eps[: args.limit] if args.limit is not None else eps
     speaker = make_speaker(args.speaker, args.seed,
-                           HallucinationConfig(args.landmark_rate, args.turn_rate, args.room_rate))
+                           HallucinationConfig(args.landmark_rate, args.turn_rate, args.room_rate),
+                           slot_weight=args.slot_weight)
     gt = load_gt(gt_src) if args.walk == "gt" else None
     new, totals = reinstruct(eps, HouseSim(args.world), speaker, seed=args.seed, task_id=_TASK[args.speaker], gt=gt)
     save_episodes(args.out, new)
@@ -134,7 +141,8 @@ def main(argv: list[str] | None = None) -> dict:
         gt_all = gt if gt is not None else load_gt(gt_src)
         save_gt(str(args.out).removesuffix(".json.gz") + "_gt.json.gz", {str(e.episode_id): gt_all[str(e.episode_id)]
                                                                          for e in new})
-    stats = {"episodes": len(new), "speaker": args.speaker, "source": str(args.episodes), "skip": args.skip}
+    stats = {"episodes": len(new), "speaker": args.speaker, "source": str(args.episodes), "skip": args.skip,
+             "slot_weight": args.slot_weight}
     if "faithfulness_violations" in totals:
         stats["faithfulness_violations"] = totals.pop("faithfulness_violations")
     stats["hallucinations"] = totals

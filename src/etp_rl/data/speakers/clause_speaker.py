@@ -67,6 +67,9 @@ class _Template:
         return cls(text, weight, frozenset(w for w in toks if w.startswith("{")), dir_role(toks))
 
 
+_NAMING = frozenset({"{ROOM}", "{DOOR}", "{OBJ}", "{OBJS}", "{COLOUR}"})  # the slots that name a place or thing
+
+
 @dataclass
 class _Facts:
     """What one clause may say: the room, the turn into it, the crossing, a landmark (and how many alike)."""
@@ -108,6 +111,9 @@ class ClauseSpeaker:
         seed: seeds the wording when no ``rng`` is passed to :meth:`speak`.
         bank: a clause bank (``clause_bank.load_bank()``; default: the committed one).
         weight_power: a template is drawn with weight ``count ** weight_power`` (0: all alike, 1: as in R2R).
+        slot_weight: and times ``slot_weight ** k``, where k of its room, door, object and colour slots are
+            filled (1: as mined; > 1 prefers the clauses that name the path's rooms and things over the vague
+            ones, "Walk into room.", "Stop here.", whenever the step has those facts).
 
     Examples:
         >>> from etp_rl.data.speakers import PathDescription, PathSegment
@@ -121,8 +127,12 @@ class ClauseSpeaker:
 
     task_id = 1  # R2R-style
 
-    def __init__(self, seed: int = 0, bank: dict | None = None, weight_power: float = 0.3) -> None:
+    def __init__(self, seed: int = 0, bank: dict | None = None, weight_power: float = 0.3,
+                 slot_weight: float = 1.0) -> None:
+        if slot_weight <= 0:
+            raise ValueError(f"slot_weight={slot_weight} must be > 0 (1 draws the templates as mined)")
         self.seed = int(seed)
+        self.slot_weight = float(slot_weight)
         bank = bank if bank is not None else load_bank()
         self.by_type: dict[str, list[_Template]] = {}
         for t in bank["templates"]:
@@ -174,7 +184,7 @@ class ClauseSpeaker:
                lm.relation if lm is not None else None, f.alike >= 2)
         if key not in self._cands:
             ts = [t for t in self.by_type.get(kind, ()) if self._fillable(t, f)]
-            w = np.array([t.weight for t in ts])
+            w = np.array([t.weight * self.slot_weight ** len(t.slots & _NAMING) for t in ts])
             self._cands[key] = (ts, w / w.sum() if len(ts) else w)
         ts, p = self._cands[key]
         if not ts:
