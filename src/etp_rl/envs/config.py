@@ -55,7 +55,8 @@ class PerceptionConfig:
     feature_cache: int = 0
     """Panoramas whose features are kept across steps (LRU, keyed by a digest of the rendered views; 0 = off):
     each start is seen again by every selection evaluation, and GRPO re-samples train episodes
-    (``perception/feature_cache.py``)."""
+    (``perception/feature_cache.py``). It encodes each distinct panorama of a batch once, so ``dedupe_views`` is
+    implied."""
 
 
 @dataclass

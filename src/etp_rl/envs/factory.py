@@ -176,7 +176,8 @@ def make_env(
                                efficientnet_bf16=c.perception.efficientnet_bf16,
                                efficientnet_channels_last=c.perception.efficientnet_channels_last,
                                efficientnet_fused=c.perception.efficientnet_fused, chunk=c.perception.chunk,
-                               device=c.perception.device, dedupe=c.perception.dedupe_views,
+                               device=c.perception.device,  # the cache below finds a batch's repeats itself
+                               dedupe=c.perception.dedupe_views and c.perception.feature_cache <= 0,
                                max_depth_m=c.sim.depth_max_m, seed=0)
     if c.perception.feature_cache > 0:
         feat = CachedFeaturizer(feat, c.perception.feature_cache)
