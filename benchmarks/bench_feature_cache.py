@@ -62,13 +62,14 @@ def hits(run: Path, every: int) -> list[dict[str, float]]:
         ev = r.get("eval/feature_cache_hit_rate", ev)
         if (r["iteration"] + 1) % every and r is not rows[-1]:
             continue
-        kept = r["env/feature_cache_panoramas"]  # = encoded, while nothing is evicted
-        asked = kept / max(1e-12, 1.0 - r["env/feature_cache_hit_rate"])
-        window = 1.0 - (kept - prev[1]) / max(1e-12, asked - prev[0])
+        kept = r["env/feature_cache_panoramas"]
+        encoded = r.get("env/feature_cache_encoded", kept)  # older logs: kept = encoded while nothing is evicted
+        asked = encoded / max(1e-12, 1.0 - r["env/feature_cache_hit_rate"])
+        window = 1.0 - (encoded - prev[1]) / max(1e-12, asked - prev[0])
         out.append({"iterations": r["iteration"] + 1, "train: window": window,
                     "train: so far": r["env/feature_cache_hit_rate"], "kept": kept,
                     "asked per iteration": asked / (r["iteration"] + 1), "selection: so far": ev})
-        prev = (asked, kept)
+        prev = (asked, encoded)
     return out
 
 

@@ -92,6 +92,7 @@ def test_rft_logs_the_feature_cache_hit_rates(pretrained, tmp_path):
     first, second = read_jsonl(tmp_path / "metrics.jsonl")
     assert first["env/feature_cache_hit_rate"] > 0
     assert second["env/feature_cache_panoramas"] > first["env/feature_cache_panoramas"]
+    assert second["env/feature_cache_encoded"] == second["env/feature_cache_panoramas"]  # nothing evicted yet
     assert second["eval/feature_cache_hit_rate"] > first["eval/feature_cache_hit_rate"]
 
 

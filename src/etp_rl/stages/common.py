@@ -108,12 +108,13 @@ def build_env(
 
 
 def feature_cache_stats(env: Any, prefix: str) -> dict[str, float]:
-    """``{prefix}/feature_cache_hit_rate`` (so far) and ``{prefix}/feature_cache_panoramas`` (kept) of an
+    """``{prefix}/feature_cache_hit_rate`` and ``_encoded`` (so far), and ``_panoramas`` (kept now) of an
     in-process env whose featuriser keeps features (``env.perception.feature_cache``); else empty."""
     f = getattr(env, "featurizer", None)
     if not isinstance(f, CachedFeaturizer):
         return {}
-    return {f"{prefix}/feature_cache_hit_rate": f.hit_rate, f"{prefix}/feature_cache_panoramas": len(f)}
+    return {f"{prefix}/feature_cache_hit_rate": f.hit_rate, f"{prefix}/feature_cache_encoded": f.encoded,
+            f"{prefix}/feature_cache_panoramas": len(f)}
 
 
 def derangement(n: int, *, seed: int = 0, shift: int = 1) -> torch.Tensor:
