@@ -9,6 +9,7 @@ import pytest
 from etp_rl.data.speakers.clause_bank import (
     BANK_PATH,
     clause_type,
+    dangling_pronoun,
     dir_role,
     load_bank,
     mine_bank,
@@ -56,6 +57,16 @@ def test_dir_roles():
     assert dir_role(["walk", "past", "the", "{OBJ}", "on", "your", "{DIR}"]) == "side"
     assert dir_role(["go", "through", "the", "{DIR}", "{DOOR}"]) == "other"
     assert dir_role(["walk", "forward"]) is None
+
+
+@pytest.mark.parametrize("clause,dangling", [
+    ("walk up them", True), ("stop when you reach it", True), ("exit it", True),
+    ("enter the {DOOR} after them", True),  # "them" are not the door
+    ("walk past the {OBJS} and stop next to them", False), ("pass the {OBJ} and turn {DIR} after it", False),
+    ("make it to the {ROOM}", False), ("walk until it opens up to the {ROOM}", False), ("stop", False),
+])
+def test_dangling_pronouns(clause, dangling):
+    assert dangling_pronoun(clause.split()) is dangling
 
 
 def test_reads_train_only(tmp_path):

@@ -63,6 +63,41 @@ def test_slot_weight_names_the_goal_room_more_and_stays_faithful():
         ClauseSpeaker(slot_weight=0)
 
 
+def test_room_and_object_words_never_join_into_another_object():
+    """"Stop at the {ROOM} {OBJ}" with a chair in the office would say "office chair" (another object, for the
+    checker and a reader); the speaker draws such a fill again."""
+    joined = 0
+    for cat, room in (("chair", "office"), ("table", "dining room")):
+        stop = LandmarkMention(cat, "brown", "front", 1.0, room)
+        d = PathDescription((PathSegment("hallway", "straight", 0.0, 4.0, False),
+                             PathSegment(room, "left", 1.6, 3.0, True)), "straight", stop, room, 7.0)
+        sp = ClauseSpeaker(seed=0, slot_weight=4.0)
+        for i in range(400):
+            text = sp.speak(d, np.random.default_rng(i))
+            assert check_instruction(text, d) == [], text
+            joined += f"the {room} {cat}" in text.lower()
+    assert joined == 0
+
+
+def test_speaker_says_no_dangling_pronoun_unless_asked():
+    """"Walk up them" stood for stairs named in a clause the bank left out; only ``dangling_pronouns=True`` (the
+    house_r2rlang world's manifest) draws such templates."""
+    from etp_rl.data.speakers.clause_bank import dangling_pronoun, split_clauses
+    from etp_rl.data.speakers.r2r_words import DOOR_WORDS, OBJECT_PHRASES, ROOM_PHRASES, match_phrases
+
+    def unbound(clause):  # a dangling "it" / "them" in a clause that names no room, object or door at all
+        toks = words(clause)
+        return dangling_pronoun(toks) and not any(match_phrases(toks, t) for t in (OBJECT_PHRASES, ROOM_PHRASES,
+                                                                                  DOOR_WORDS))
+
+    def dangling(**kw):
+        sp, rng = ClauseSpeaker(seed=3, **kw), np.random.default_rng(0)
+        texts = [sp.speak(_random_desc(rng), rng) for _ in range(300)]
+        return sum(any(unbound(c) for c in split_clauses(t)) for t in texts)
+
+    assert dangling() == 0 and dangling(dangling_pronouns=True) > 10
+
+
 def test_speaker_is_deterministic():
     d = _random_desc(np.random.default_rng(1))
     a = ClauseSpeaker(seed=5).speak(d, np.random.default_rng(9))

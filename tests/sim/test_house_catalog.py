@@ -68,3 +68,15 @@ def test_tiny_r2rlang_world_generates_checked_clause_instructions(tmp_path):
     assert all(s["faithfulness_violations"] == 0 for s in stats.values())
     eps = load_split(tmp_path / "out" / "r2r", "train").episodes
     assert len(eps) == 4 and all(15 <= len(e.instruction.instruction_text.split()) <= 45 for e in eps)
+
+
+def test_manifest_speaker_options_reach_the_speaker():
+    from etp_rl.sim.house.world_generator import _speaker
+
+    m = json.loads((envs_root() / "house_r2rlang" / "manifest.json").read_text())
+    opts = m["episodes"]["r2r"]["speaker_options"]
+    assert opts == {"dangling_pronouns": True}  # the world's episodes were spoken with them
+    few, all_ = _speaker("r2r_clauses", 0), _speaker("r2r_clauses", 0, opts)
+    assert sum(map(len, few.by_type.values())) + 90 == sum(map(len, all_.by_type.values()))
+    with pytest.raises(ValueError, match="speaker_options"):
+        _speaker("concise", 0, opts)

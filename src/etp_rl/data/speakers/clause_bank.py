@@ -43,6 +43,7 @@ __all__ = [
     "BANK_VERSION",
     "CLAUSE_TYPES",
     "clause_type",
+    "dangling_pronoun",
     "dir_role",
     "load_bank",
     "mine_bank",
@@ -212,6 +213,22 @@ def dir_role(tokens: list[str]) -> str | None:
             any(w.startswith("{OBJ") for w in tokens[:k]):
         return "side"
     return "other"
+
+
+_REFERRING = frozenset("of through past into reach reached reaching around up down between before after by near "
+                       "behind across towards toward to enter entering exit exiting passed passing pass follow "
+                       "beside".split())  # a word after which "it" / "them" names a thing
+
+
+def dangling_pronoun(tokens: list[str]) -> bool:
+    """The clause says "it" or "them" for a thing it does not name before it ("walk up them", "stop when you
+    reach them"): in R2R the thing was named in another clause, often one the bank leaves out (stairs)."""
+    for i, w in enumerate(tokens):
+        if w in ("it", "them") and i > 0 and tokens[i - 1] in _REFERRING:
+            named = ("{OBJS}",) if w == "them" else ("{OBJ}", "{ROOM}", "{DOOR}")
+            if not any(t in named for t in tokens[:i]):
+                return True
+    return False
 
 
 def _slot_reason(kind: str, tokens: list[str]) -> str | None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clause_bank import dir_role, load_bank
+from .clause_bank import dangling_pronoun, dir_role, load_bank
 from .description import LandmarkMention, PathDescription, PathSegment
 from .r2r_words import DOOR_WORDS, OBJECT_PHRASES, PLURAL_OBJECTS, ROOM_PHRASES, turns_around
 
@@ -114,6 +114,9 @@ class ClauseSpeaker:
         slot_weight: and times ``slot_weight ** k``, where k of its room, door, object and colour slots are
             filled (1: as mined; > 1 prefers the clauses that name the path's rooms and things over the vague
             ones, "Walk into room.", "Stop here.", whenever the step has those facts).
+        dangling_pronouns: also draw the templates whose "it" / "them" stands for a thing they do not name
+            ("walk up them", "stop when you reach it": ``clause_bank.dangling_pronoun``; 90 of the bank's
+            templates). The ``house_r2rlang`` world's episodes were spoken with them.
 
     Examples:
         >>> from etp_rl.data.speakers import PathDescription, PathSegment
@@ -128,7 +131,7 @@ class ClauseSpeaker:
     task_id = 1  # R2R-style
 
     def __init__(self, seed: int = 0, bank: dict | None = None, weight_power: float = 0.3,
-                 slot_weight: float = 1.0) -> None:
+                 slot_weight: float = 1.0, dangling_pronouns: bool = False) -> None:
         if slot_weight <= 0:
             raise ValueError(f"slot_weight={slot_weight} must be > 0 (1 draws the templates as mined)")
         self.seed = int(seed)
@@ -136,6 +139,8 @@ class ClauseSpeaker:
         bank = bank if bank is not None else load_bank()
         self.by_type: dict[str, list[_Template]] = {}
         for t in bank["templates"]:
+            if not dangling_pronouns and dangling_pronoun(t["text"].split()):
+                continue
             self.by_type.setdefault(t["type"], []).append(_Template.of(t["text"], float(t["count"]) ** weight_power))
         self._cands: dict[tuple, tuple[list[_Template], np.ndarray]] = {}
 
@@ -157,7 +162,7 @@ class ClauseSpeaker:
             return False
         return _turn_ok(t.text, f.turn, t.role == "turn")
 
-    def _fill(self, text: str, f: _Facts, pick) -> str:
+    def _fill(self, text: str, f: _Facts, pick) -> str | None:
         out = []
         toks = text.split()
         for j, w in enumerate(toks):
@@ -166,7 +171,15 @@ class ClauseSpeaker:
             elif w == "{DOOR}":
                 out.append(pick(door_words(f.crossing)))
             elif w in ("{OBJ}", "{OBJS}"):
-                out.append(pick(object_words(f.landmark.category, w == "{OBJS}", j > 0 and toks[j - 1] == "{ROOM}")))
+                after_room = j > 0 and toks[j - 1] == "{ROOM}"
+                names = object_words(f.landmark.category, w == "{OBJS}", after_room)
+                obj = pick(names)
+                if after_room and _joins_another(out[-1], obj, f.landmark.category):
+                    ok = [x for x in names if not _joins_another(out[-1], x, f.landmark.category)]
+                    if not ok:  # "office" + "chair" names an office chair, not this chair: no truthful fill
+                        return None
+                    obj = pick(ok)
+                out.append(obj)
             elif w == "{COLOUR}":
                 out.append(f.landmark.colour)
             elif w == "{DIR}":
@@ -187,9 +200,13 @@ class ClauseSpeaker:
             w = np.array([t.weight * self.slot_weight ** len(t.slots & _NAMING) for t in ts])
             self._cands[key] = (ts, w / w.sum() if len(ts) else w)
         ts, p = self._cands[key]
-        if not ts:
-            return None
-        return self._fill(ts[int(rng.choice(len(ts), p=p))].text, f, pick)
+        for _ in range(10):  # a draw whose words would join into another object's name is drawn again
+            if not ts:
+                return None
+            text = self._fill(ts[int(rng.choice(len(ts), p=p))].text, f, pick)
+            if text is not None:
+                return text
+        return None
 
     # -- a whole instruction --------------------------------------------------------------------------------
     def _plan(self, desc: PathDescription, rng: np.random.Generator) -> list[tuple[str, _Facts]]:
@@ -268,6 +285,13 @@ class ClauseSpeaker:
             if c is not None:
                 clauses.append(c)
         return _render(clauses, rng)
+
+
+def _joins_another(room_word: str, obj_word: str, category: str) -> bool:
+    """``room_word obj_word`` is itself the name of an object that is not of ``category`` ("office chair" for
+    an armchair in the office, "dining room table" for a plain table)."""
+    joined = OBJECT_PHRASES.get(f"{room_word} {obj_word}")
+    return joined is not None and category not in joined
 
 
 def _crossing(seg: PathSegment) -> str | None:

@@ -71,11 +71,15 @@ def episode_stats(eps: list[VLNEpisode]) -> dict:
 SPEAKERS = {"concise": ConciseSpeaker, "rxr_like": RxRLikeSpeaker, "r2r_clauses": ClauseSpeaker}
 
 
-def _speaker(name: str, seed: int):
-    """The speaker a manifest names (``episodes.<style>.speaker``; default concise for r2r, rxr_like for rxr)."""
+def _speaker(name: str, seed: int, options: dict | None = None):
+    """The speaker a manifest names (``episodes.<style>.speaker``; default concise for r2r, rxr_like for rxr),
+    with the keyword arguments of ``episodes.<style>.speaker_options``."""
     if name not in SPEAKERS:
         raise ValueError(f"unknown speaker {name!r} in the world manifest's episodes; speakers: {sorted(SPEAKERS)}")
-    return SPEAKERS[name](seed)
+    try:
+        return SPEAKERS[name](seed, **(options or {}))
+    except TypeError as e:
+        raise ValueError(f"speaker_options {options} do not fit the {name!r} speaker: {e}") from e
 
 
 def _quota(n: int, houses: int) -> list[int]:
@@ -93,7 +97,8 @@ def generate_world(world_name: str, out: Path | None = None, scale: float = 1.0,
         if style not in spec:
             continue
         sim = HouseSim(world_name, batch_size=1, settings=settings)
-        speaker = _speaker(spec[style].get("speaker", "concise" if style == "r2r" else "rxr_like"), seed)
+        speaker = _speaker(spec[style].get("speaker", "concise" if style == "r2r" else "rxr_like"), seed,
+                           spec[style].get("speaker_options"))
         lo, hi = float(spec[style]["min_geodesic_m"]), float(spec[style]["max_geodesic_m"])
         per_split: dict[str, tuple[list, dict]] = {}
         violations: dict[str, int] = {}
