@@ -200,9 +200,9 @@ class ClauseSpeaker:
             w = np.array([t.weight * self.slot_weight ** len(t.slots & _NAMING) for t in ts])
             self._cands[key] = (ts, w / w.sum() if len(ts) else w)
         ts, p = self._cands[key]
+        if not ts:
+            return None
         for _ in range(10):  # a draw whose words would join into another object's name is drawn again
-            if not ts:
-                return None
             text = self._fill(ts[int(rng.choice(len(ts), p=p))].text, f, pick)
             if text is not None:
                 return text
